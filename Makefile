@@ -1,0 +1,26 @@
+# The two commands of the README:
+#   make demo   the bundled drive through the whole stack (sets everything up first)
+#   make test   lint, format check, type check and the whole test suite
+.PHONY: demo test setup setup-test lint clean
+
+VENV := .venv/bin
+
+setup:
+	@scripts/bootstrap.sh
+
+setup-test:
+	@scripts/bootstrap.sh --test
+
+demo: setup
+	$(VENV)/vehicle-stack demo --out out/demo
+
+lint: setup-test
+	$(VENV)/ruff check vehicle_stack tests bench
+	$(VENV)/ruff format --check vehicle_stack tests bench
+	$(VENV)/mypy vehicle_stack
+
+test: lint
+	$(VENV)/python -m pytest -q
+
+clean:
+	rm -rf out .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,440 @@
+"""Tests of the prior road-grade map p(s) (vehicle_stack.grade_map)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import vehicle_stack
+from vehicle_stack.errors import InputError
+from vehicle_stack.grade_map import (
+    EARTH_RADIUS_M,
+    GradeMap,
+    build_map,
+    haversine_m,
+    load_track,
+)
+
+SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+ROADS = Path(vehicle_stack.__file__).resolve().parent / "data" / "roads"
+M_PER_DEG = EARTH_RADIUS_M * math.pi / 180.0
+
+
+def needs_shared(*parts: str) -> Path:
+    path = SHARED_DATA.joinpath(*parts)
+    if not path.exists():
+        pytest.skip(f"shared real data not available ({path} does not exist)")
+    return path
+
+
+# ---------------------------------------------------------------------- analytic profiles
+def cubic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    z = 100.0 + 0.02 * s + 2e-5 * s**2 - 1e-8 * s**3
+    dz = 0.02 + 4e-5 * s - 3e-8 * s**2
+    d2z = 4e-5 - 6e-8 * s
+    return z, dz, d2z
+
+
+def test_from_altitude_polynomial_matches_analytic_derivative() -> None:
+    rng = np.random.default_rng(1)
+    s = np.sort(np.concatenate(([0.0, 2000.0], rng.uniform(0.0, 2000.0, 300))))
+    z, _, _ = cubic(s)
+    m = GradeMap.from_altitude(s, z, spacing_m=5.0, smoothing_m=50.0)
+    assert m.s_min == 0.0
+    assert m.s_max == 2000.0
+    assert m.length_m == 2000.0
+    np.testing.assert_allclose(np.diff(m.s_m), 5.0)
+    z_true, dz_true, _ = cubic(m.s_m)
+    np.testing.assert_allclose(m.altitude_m, z_true, atol=0.01)
+    np.testing.assert_allclose(m.grade, dz_true, atol=1e-3)
+    # dp/ds: on samples already on the grid (no interpolation kinks) it is the analytic z''.
+    s_grid = np.arange(0.0, 2000.1, 5.0)
+    m = GradeMap.from_altitude(s_grid, cubic(s_grid)[0], spacing_m=5.0, smoothing_m=50.0)
+    mid = 0.5 * (m.s_m[1:] + m.s_m[:-1])
+    inner = (mid > 50.0) & (mid < 1950.0)
+    d2z_mid = cubic(mid)[2]
+    np.testing.assert_allclose(m.dgrade_ds_at(mid)[inner], d2z_mid[inner], atol=1e-7)
+    assert np.max(np.abs(d2z_mid[inner])) > 5e-5  # 100 times the tolerance
+
+
+def test_from_altitude_sorts_averages_duplicates_and_keeps_uniform_grid() -> None:
+    s = np.array([30.0, 0.0, 10.0, 10.0, 20.0, 33.0])
+    z = np.array([3.0, 0.0, 0.5, 1.5, 2.0, 3.3])
+    m = GradeMap.from_altitude(s, z, spacing_m=10.0, smoothing_m=0.0)
+    np.testing.assert_array_equal(m.s_m, [0.0, 10.0, 20.0, 30.0])  # 3 m remainder dropped
+    np.testing.assert_allclose(m.altitude_m, [0.0, 1.0, 2.0, 3.0])
+    np.testing.assert_allclose(m.grade, 0.1)
+    short = GradeMap.from_altitude([0.0, 2.0], [0.0, 0.1], spacing_m=5.0)
+    np.testing.assert_array_equal(short.s_m, [0.0, 2.0])
+    np.testing.assert_allclose(short.grade, 0.05)
+
+
+def test_from_altitude_smoothing_reduces_grade_noise_and_clips() -> None:
+    rng = np.random.default_rng(2)
+    s = np.arange(0.0, 5000.0, 10.0)
+    z_true = 20.0 * np.sin(2 * np.pi * s / 2000.0)
+    z = z_true + rng.normal(0.0, 0.5, s.size)
+    true_grade = 20.0 * 2 * np.pi / 2000.0 * np.cos(2 * np.pi * s / 2000.0)
+    raw = GradeMap.from_altitude(s, z, spacing_m=5.0, smoothing_m=0.0)
+    smooth = GradeMap.from_altitude(s, z, spacing_m=5.0, smoothing_m=200.0)
+    err_raw = np.std(raw.grade_at(s) - true_grade)
+    err_smooth = np.std(smooth.grade_at(s) - true_grade)
+    assert err_smooth < 0.25 * err_raw
+    assert err_smooth < 0.01
+    cliff = GradeMap.from_altitude([0.0, 10.0, 20.0], [0.0, 0.0, 9.0], smoothing_m=0.0)
+    assert np.max(np.abs(cliff.grade)) == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize(
+    ("spacing", "smoothing"), [(0.0, 50.0), (-1.0, 50.0), (math.nan, 50.0), (5.0, -1.0)]
+)
+def test_from_altitude_rejects_bad_parameters(spacing: float, smoothing: float) -> None:
+    with pytest.raises(InputError):
+        GradeMap.from_altitude([0.0, 100.0], [0.0, 1.0], spacing_m=spacing, smoothing_m=smoothing)
+
+
+def test_from_altitude_rejects_bad_profiles() -> None:
+    with pytest.raises(InputError, match="non-finite"):
+        GradeMap.from_altitude([0.0, 1.0, 2.0], [0.0, math.nan, 1.0])
+    with pytest.raises(InputError, match="distinct"):
+        GradeMap.from_altitude([1.0, 1.0], [0.0, 1.0])
+    with pytest.raises(InputError, match="length"):
+        GradeMap.from_altitude([0.0, 1.0, 2.0], [0.0, 1.0])
+
+
+# ---------------------------------------------------------------------- the map itself
+def test_evaluation_interpolates_and_clamps() -> None:
+    m = GradeMap(
+        np.array([0.0, 10.0, 30.0]), np.array([0.0, 0.5, 1.0]), np.array([0.05, 0.05, 0.01])
+    )
+    assert isinstance(m.grade_at(5.0), float)
+    assert m.grade_at(20.0) == pytest.approx(0.03)
+    assert m.grade_at(-5.0) == pytest.approx(0.05)
+    assert m.grade_at(100.0) == pytest.approx(0.01)
+    out = m.grade_at(np.array([0.0, 20.0]))
+    assert isinstance(out, np.ndarray)
+    np.testing.assert_allclose(out, [0.05, 0.03])
+    assert isinstance(m.grade_at(np.float64(5.0)), float)
+    assert isinstance(m.grade_at(np.array(5.0)), np.ndarray)
+    np.testing.assert_allclose(m.altitude_at([10.0, 30.0]), [0.5, 1.0])
+    assert m.altitude_at(20.0) == pytest.approx(0.75)
+    assert m.altitude_at(50.0) == pytest.approx(1.0)
+    d = m.dgrade_ds_at(np.array([-1.0, 0.0, 5.0, 10.0, 20.0, 30.0, 31.0, math.nan]))
+    np.testing.assert_allclose(d[:7], [0.0, 0.0, 0.0, -0.002, -0.002, -0.002, 0.0])
+    assert math.isnan(d[7])
+    assert isinstance(m.dgrade_ds_at(20.0), float)
+    assert m.contains(0.0)
+    assert m.contains(30.0)
+    assert not m.contains(30.1)
+    assert not m.contains(math.nan)
+
+
+def test_map_arrays_are_read_only_copies() -> None:
+    s = np.array([0.0, 1.0])
+    m = GradeMap(s, np.zeros(2), np.zeros(2))
+    s[1] = 5.0
+    assert m.s_max == 1.0
+    with pytest.raises(ValueError):
+        m.grade[0] = 0.5
+
+
+@pytest.mark.parametrize(
+    ("s", "z", "p", "message"),
+    [
+        ([0.0, 1.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], "strictly increasing"),
+        ([0.0, 2.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], "strictly increasing"),
+        ([0.0, 1.0], [0.0, 0.0], [0.0, 1.0], "grade"),
+        ([0.0, 1.0], [0.0, math.nan], [0.0, 0.0], "non-finite"),
+        ([0.0, 1.0], [0.0, 0.0], [0.0], "length"),
+        ([0.0], [0.0], [0.0], "at least 2"),
+        ([[0.0, 1.0]], [[0.0, 0.0]], [[0.0, 0.0]], "1-D"),
+        (["a", "b"], [0.0, 0.0], [0.0, 0.0], "numeric"),
+    ],
+)
+def test_map_validation(s: object, z: object, p: object, message: str) -> None:
+    with pytest.raises(InputError, match=message):
+        GradeMap(s, z, p)  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------- tracks
+def north_line(
+    n: int = 201, step_m: float = 10.0, slope: float = 0.05
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Straight track due north from 45 N 7 E, climbing ``slope`` m per horizontal m."""
+    h = step_m * np.arange(n)
+    return 45.0 + h / M_PER_DEG, np.full(n, 7.0), 200.0 + slope * h
+
+
+def test_haversine_meridian_and_equator() -> None:
+    assert haversine_m(45.0, 7.0, 46.0, 7.0) == pytest.approx(M_PER_DEG, rel=1e-12)
+    assert haversine_m(0.0, 10.0, 0.0, 11.0) == pytest.approx(M_PER_DEG, rel=1e-12)
+    np.testing.assert_allclose(haversine_m([0.0, 10.0], [0.0, 0.0], [0.0, 10.0], [0.0, 0.0]), 0.0)
+
+
+def test_from_track_straight_climb_known_geometry() -> None:
+    lat, lon, alt = north_line()
+    m = GradeMap.from_track(lat, lon, alt, spacing_m=5.0, smoothing_m=50.0)
+    along = 2000.0 * math.hypot(1.0, 0.05)
+    assert m.s_min == 0.0
+    assert m.s_max == pytest.approx(5.0 * math.floor(along / 5.0))
+    np.testing.assert_allclose(m.grade, math.sin(math.atan(0.05)), atol=1e-6)
+    np.testing.assert_allclose(m.altitude_at(m.s_m), 200.0 + m.s_m * math.sin(math.atan(0.05)))
+
+
+def test_from_track_drops_invalid_and_standstill_points() -> None:
+    lat, lon, alt = north_line()
+    ref = GradeMap.from_track(lat, lon, alt)
+    jitter = 0.2 / M_PER_DEG  # 0.2 m
+    idx = 100
+    stop_lat = lat[idx] + jitter * np.array([1.0, -1.0, 0.5, 0.0, 1.0])
+    lat2 = np.concatenate((lat[:idx], stop_lat, [math.nan, lat[idx]], lat[idx:]))
+    lon2 = np.concatenate((lon[:idx], np.full(5, 7.0), [7.0, 7.0], lon[idx:]))
+    alt2 = np.concatenate((alt[:idx], np.full(5, alt[idx] + 3.0), [alt[idx], math.nan], alt[idx:]))
+    with_junk = GradeMap.from_track(
+        np.concatenate(([91.0], lat2)), np.concatenate(([7.0], lon2)), np.concatenate(([0.0], alt2))
+    )
+    assert with_junk.length_m == pytest.approx(ref.length_m, abs=0.5)
+
+
+def test_from_track_altitude_noise_does_not_inflate_distance() -> None:
+    rng = np.random.default_rng(3)
+    lat, lon, _ = north_line(n=501, slope=0.0)
+    alt = 300.0 + rng.normal(0.0, 1.0, lat.size)
+    naive = np.sum(np.hypot(10.0, np.diff(alt)))
+    assert naive > 5000.0 * 1.005  # the naive length is visibly inflated
+    m = GradeMap.from_track(lat, lon, alt, smoothing_m=200.0)
+    assert 4995.0 <= m.s_max <= 5000.0 * 1.0005
+
+
+def test_from_track_errors() -> None:
+    with pytest.raises(InputError, match="at least 2"):
+        GradeMap.from_track([45.0, math.nan], [7.0, 7.0], [1.0, 1.0])
+    with pytest.raises(InputError, match=r"0\.5 m"):
+        GradeMap.from_track([45.0, 45.0, 45.0], [7.0, 7.0, 7.0], [1.0, 2.0, 3.0])
+    with pytest.raises(InputError, match="length"):
+        GradeMap.from_track([45.0, 45.1], [7.0, 7.0], [1.0])
+
+
+# ---------------------------------------------------------------------- CSV files
+def test_csv_round_trip(tmp_path: Path) -> None:
+    lat, lon, alt = north_line(slope=0.03)
+    alt = alt + 5.0 * np.sin(np.arange(lat.size) / 20.0)
+    m = GradeMap.from_track(lat, lon, alt)
+    path = tmp_path / "map.csv"
+    m.save_csv(path)
+    lines = path.read_text().splitlines()
+    assert lines[0] == "s_m,altitude_m,grade"
+    assert len(lines) == len(m.s_m) + 1
+    back = GradeMap.load_csv(path)
+    np.testing.assert_allclose(back.s_m, m.s_m, atol=5e-5)
+    np.testing.assert_allclose(back.altitude_m, m.altitude_m, atol=5e-5)
+    np.testing.assert_allclose(back.grade, m.grade, atol=5e-9)
+
+
+def test_save_csv_keeps_close_samples_distinct(tmp_path: Path) -> None:
+    m = GradeMap(np.array([0.0, 1e-6, 1.0]), np.zeros(3), np.zeros(3))
+    m.save_csv(tmp_path / "close.csv")
+    np.testing.assert_array_equal(GradeMap.load_csv(tmp_path / "close.csv").s_m, m.s_m)
+
+
+def test_save_csv_unwritable(tmp_path: Path) -> None:
+    m = GradeMap(np.array([0.0, 1.0]), np.zeros(2), np.zeros(2))
+    with pytest.raises(InputError, match="nodir"):
+        m.save_csv(tmp_path / "nodir" / "map.csv")
+
+
+def test_load_csv_without_grade_nonuniform_and_extra_columns(tmp_path: Path) -> None:
+    path = tmp_path / "profile.csv"
+    path.write_text(
+        "# comment line\nnote, ALTITUDE_M , S_M\nx,0.0,0\n\ny,1.0,10\nz,4.0,40\nw,4.5,50\n"
+    )
+    m = GradeMap.load_csv(path)
+    np.testing.assert_array_equal(m.s_m, [0.0, 10.0, 40.0, 50.0])
+    np.testing.assert_allclose(m.grade, np.gradient([0.0, 1.0, 4.0, 4.5], [0.0, 10.0, 40.0, 50.0]))
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("s_m,altitude_m,grade\n0,1,0\n5,nan,0\n10,1,0\n", ":3: .*non-finite"),
+        ("s_m,altitude_m,grade\n0,1,0\n5,1,0\n4,1,0\n", ":4: s_m must be strictly increasing"),
+        ("s_m,altitude_m,grade\n0,1,0\n5,1,0\n5,1,0\n", ":4: s_m must be strictly increasing"),
+        ("s_m,grade\n0,0\n5,0\n", "missing column 'altitude_m'"),
+        ("altitude_m\n0\n5\n", "missing column 's_m'"),
+        ("", "empty file"),
+        ("\n\n# only a comment\n", "empty file"),
+        ("s_m,altitude_m\n0,1\n", "at least 2 data rows"),
+        ("s_m,altitude_m\n0,1\n5,abc\n", ":3: column 'altitude_m': 'abc' is not a number"),
+        ("s_m,altitude_m\n0,1\n5\n", ":3: empty value in column 'altitude_m'"),
+        ("s_m,altitude_m,grade\n0,1,0\n5,1,1.5\n", ":3: .*grade"),
+        ('<?xml version="1.0"?>\n<gpx><trk/></gpx>\n', "missing column 's_m'"),
+    ],
+)
+def test_load_csv_errors_name_file_and_line(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "broken_map.csv"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message) as info:
+        GradeMap.load_csv(path)
+    assert "broken_map.csv" in str(info.value)
+
+
+def test_load_csv_missing_binary_and_directory(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match=r"nothere\.csv: file not found"):
+        GradeMap.load_csv(tmp_path / "nothere.csv")
+    binary = tmp_path / "blob.csv"
+    binary.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe\x00\x00")
+    with pytest.raises(InputError, match=r"blob\.csv"):
+        GradeMap.load_csv(binary)
+    with pytest.raises(InputError, match="directory"):
+        GradeMap.load_csv(tmp_path)
+
+
+# ---------------------------------------------------------------------- GPX / CSV tracks
+GPX11 = """<?xml version="1.0" encoding="UTF-8"?>
+<gpx version="1.1" creator="test" xmlns="http://www.topografix.com/GPX/1/1">
+  <wpt lat="1.0" lon="1.0"><ele>5</ele></wpt>
+  <trk><trkseg>
+    <trkpt lat="45.0" lon="7.0"><ele>100.0</ele><time>2020-01-01T00:00:00Z</time></trkpt>
+    <trkpt lat="45.001" lon="7.0"><ele>101.0</ele></trkpt>
+  </trkseg><trkseg>
+    <trkpt lat="45.002" lon="7.0"></trkpt>
+  </trkseg></trk>
+  <trk><trkseg><trkpt lat="45.003" lon="7.0"><ele> 103.5 </ele></trkpt></trkseg></trk>
+  <rte><rtept lat="0.0" lon="0.0"><ele>1</ele></rtept></rte>
+</gpx>
+"""
+
+
+def test_load_track_gpx_segments_in_order(tmp_path: Path) -> None:
+    path = tmp_path / "t.gpx"
+    path.write_text(GPX11)
+    lat, lon, alt = load_track(path)
+    np.testing.assert_array_equal(lat, [45.0, 45.001, 45.002, 45.003])
+    np.testing.assert_array_equal(lon, 7.0)
+    np.testing.assert_array_equal(alt[[0, 1, 3]], [100.0, 101.0, 103.5])
+    assert math.isnan(alt[2])
+    m = build_map(path, smoothing_m=0.0)
+    assert m.length_m == pytest.approx(5.0 * math.floor(3 * 0.001 * M_PER_DEG / 5.0))
+
+
+def test_load_track_gpx_routes_without_namespace(tmp_path: Path) -> None:
+    path = tmp_path / "route.xml"
+    path.write_text(
+        '<gpx><rte><rtept lat="10" lon="20"><ele>1</ele></rtept>'
+        '<rtept lat="10.01" lon="20"><ele>2</ele></rtept></rte></gpx>'
+    )
+    lat, _, alt = load_track(path)
+    np.testing.assert_array_equal(lat, [10.0, 10.01])
+    np.testing.assert_array_equal(alt, [1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('<gpx><wpt lat="1" lon="2"/></gpx>', "no track points"),
+        ('<gpx><trk><trkseg><trkpt lat="1" lon="2"/></trkseg></trk></gpx>', "no track point has"),
+        ('<gpx><trk><trkseg><trkpt lat="1"/></trkseg></trk></gpx>', "bad lat/lon"),
+        (
+            '<gpx><trk><trkseg><trkpt lat="1" lon="2"><ele>x</ele></trkpt></trkseg></trk></gpx>',
+            "ele",
+        ),
+        ("<gpx><trk>", ":1: not a valid GPX"),
+        ("<kml></kml>", "not a GPX file"),
+    ],
+)
+def test_load_track_gpx_errors(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "bad_track.gpx"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message) as info:
+        load_track(path)
+    assert "bad_track.gpx" in str(info.value)
+
+
+def test_load_track_csv_and_build_map(tmp_path: Path) -> None:
+    lat, lon, alt = north_line(n=41, slope=0.02)
+    path = tmp_path / "track.csv"
+    rows = [f"{a:.9f},{b:.9f},x,{c:.3f}" for a, b, c in zip(lat, lon, alt, strict=True)]
+    rows[5] = f"{lat[5]:.9f},{lon[5]:.9f},x,"
+    path.write_text("Latitude,LON,name,Altitude\n" + "\n".join(rows) + "\n")
+    lat2, _, alt2 = load_track(path)
+    np.testing.assert_allclose(lat2, lat)
+    assert math.isnan(alt2[5])
+    m = build_map(path, smoothing_m=0.0)
+    np.testing.assert_allclose(m.grade, math.sin(math.atan(0.02)), atol=1e-4)
+    with pytest.raises(InputError, match="no altitude column"):
+        (tmp_path / "noalt.csv").write_text("lat,lon\n1,2\n")
+        load_track(tmp_path / "noalt.csv")
+    with pytest.raises(InputError, match=r"gone\.gpx: file not found"):
+        load_track(tmp_path / "gone.gpx")
+
+
+def test_build_map_from_profiles_and_finished_maps(tmp_path: Path) -> None:
+    raw = tmp_path / "raw.csv"
+    raw.write_text("s_m,altitude_m\n0,0\n100,5\n200,10\n")
+    m = build_map(raw, spacing_m=10.0)
+    np.testing.assert_allclose(m.grade, 0.05)
+    assert len(m.s_m) == 21
+    done = tmp_path / "done.csv"
+    m.save_csv(done)
+    again = build_map(done, spacing_m=50.0, smoothing_m=500.0)  # loaded as is
+    np.testing.assert_allclose(again.s_m, m.s_m)
+
+
+# ---------------------------------------------------------------------- bundled and real data
+def test_bundled_omaha_road() -> None:
+    m = GradeMap.load_csv(ROADS / "omaha_nds15.csv")
+    assert m.length_m == pytest.approx(15850.0)
+    np.testing.assert_allclose(np.diff(m.s_m), 5.0)
+    s = np.arange(m.s_min, m.s_max - 100.0, 5.0)
+    g100 = (m.altitude_at(s + 100.0) - m.altitude_at(s)) / 100.0
+    assert -0.07 < np.percentile(g100, 5) < -0.05
+    assert 0.06 < np.percentile(g100, 95) < 0.08
+    assert np.max(np.abs(m.grade)) < 0.16
+    assert np.max(np.abs(np.diff(m.grade))) < 0.03  # no spikes between 5 m samples
+
+
+def test_bundled_omaha_road_regenerates_from_source() -> None:
+    src = needs_shared("roads", "driveplotr", "nds_drive15.csv")
+    lat, lon, alt = load_track(src)
+    assert lat.size == 1818
+    m = GradeMap.from_track(lat, lon, alt, spacing_m=5.0, smoothing_m=200.0)
+    bundled = GradeMap.load_csv(ROADS / "omaha_nds15.csv")
+    np.testing.assert_allclose(m.s_m, bundled.s_m)
+    np.testing.assert_allclose(m.altitude_m, bundled.altitude_m, atol=1e-4)
+    np.testing.assert_allclose(m.grade, bundled.grade, atol=1e-7)
+    gpx = load_track(src.with_suffix(".gpx"))
+    np.testing.assert_allclose(gpx[0], lat)
+    np.testing.assert_allclose(gpx[2], alt)
+
+
+def test_real_gpx_multi_track() -> None:
+    path = needs_shared("gpx", "cerknicko-jezero.gpx")
+    lat, lon, alt = load_track(path)
+    assert lat.size == 296  # the track points of all 8 tracks, not the waypoints
+    assert (lat[0], lon[0]) == (45.772175035, 14.357659249)
+    assert np.all(np.isfinite(alt))
+    assert np.all((lat > 45.7) & (lat < 45.8) & (lon > 14.28) & (lon < 14.38))
+    m = build_map(path)
+    assert m.length_m > 1000.0
+    assert np.max(np.abs(m.grade)) <= 0.3
+
+
+def test_real_gpx_points_without_timestamps() -> None:
+    path = needs_shared("gpx", "korita-zbevnica.gpx")
+    lat, _, alt = load_track(path)
+    assert lat.size == 871
+    assert np.all(np.isfinite(alt))
+    assert alt[0] == pytest.approx(733.623291)
+    m = build_map(path, smoothing_m=100.0)
+    assert m.length_m > 1000.0
+
+
+def test_real_gpx_10_with_speed_tag() -> None:
+    path = needs_shared("gpx", "track_with_speed.gpx")
+    lat, lon, alt = load_track(path)
+    np.testing.assert_allclose(lat, [52.330848, 52.330951, 52.331014])
+    np.testing.assert_allclose(alt, [48.962041, 58.166437, 53.381747])
+    assert np.all(lon > 5.54)

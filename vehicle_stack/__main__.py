@@ -1,0 +1,5 @@
+import sys
+
+from vehicle_stack.cli import main
+
+sys.exit(main())

@@ -1,0 +1,235 @@
+"""Frames to typed measurements and back, through a vehicle profile and its DBC(s).
+
+Stateless: the checks that need history (counters, timeouts) live in ``rx_checks``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+import cantools
+import cantools.database
+
+from vehicle_stack.can.checksums import ChecksumFn, scheme
+from vehicle_stack.can.profile import MessageChecks, Profile
+from vehicle_stack.errors import InputError
+from vehicle_stack.messages import Acceleration, Measurement, ReferencePosition, WheelSpeeds
+
+ROLE_WHEEL_SPEEDS = "wheel_speeds"
+ROLE_ACCELERATION = "acceleration"
+ROLE_REFERENCE = "reference"
+
+
+def load_dbc(path: Path) -> cantools.database.can.Database:
+    """Load a DBC in strict mode; failure is an InputError naming the file."""
+    try:
+        db = cantools.database.load_file(str(path), strict=True)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such DBC file") from None
+    except Exception as exc:  # cantools raises several parser error types
+        raise InputError(f"{path}: cannot load DBC: {exc}") from None
+    if not isinstance(db, cantools.database.can.Database):
+        raise InputError(f"{path}: not a CAN database")
+    return db
+
+
+@dataclass(frozen=True)
+class RxMessage:
+    """Everything needed to check and decode one received message."""
+
+    name: str
+    frame_id: int
+    is_extended: bool
+    length: int
+    roles: tuple[str, ...]
+    dbc_message: cantools.database.can.Message
+    counter: str | None
+    counter_modulo: int
+    checksum: str | None
+    checksum_fn: ChecksumFn | None
+    period_s: float | None
+    timeout_s: float | None
+
+
+class Rejected(Exception):
+    """A frame that cannot be used; ``reason`` is the key counted in ``frames_rejected``."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class Codec:
+    """Decode the profile's messages into measurements; encode the stack's own messages."""
+
+    def __init__(self, profile: Profile) -> None:
+        self.profile = profile
+        self.messages: dict[str, cantools.database.can.Message] = {}
+        for path in profile.dbc_paths():
+            for msg in load_dbc(path).messages:
+                self.messages[msg.name] = msg
+        self._checks: dict[str, MessageChecks] = dict(profile.messages)
+        roles: dict[str, list[str]] = {}
+        roles.setdefault(profile.wheel_speeds.message, []).append(ROLE_WHEEL_SPEEDS)
+        roles.setdefault(profile.acceleration.message, []).append(ROLE_ACCELERATION)
+        if profile.reference is not None:
+            roles.setdefault(profile.reference.message, []).append(ROLE_REFERENCE)
+        self.rx: dict[tuple[int, bool], RxMessage] = {}
+        for name, msg_roles in roles.items():
+            rx = self._rx_message(name, tuple(msg_roles))
+            self.rx[(rx.frame_id, rx.is_extended)] = rx
+        self._ws = profile.wheel_speeds
+        self._acc = profile.acceleration
+        self._ref = profile.reference
+
+    def _message(self, name: str) -> cantools.database.can.Message:
+        try:
+            return self.messages[name]
+        except KeyError:
+            raise InputError(
+                f"{self.profile.path}: message {name!r} is not in {', '.join(self.profile.dbc)}"
+            ) from None
+
+    def _signal_check(self, msg: cantools.database.can.Message, signal: str | None) -> None:
+        if signal is not None and signal not in {s.name for s in msg.signals}:
+            raise InputError(f"{self.profile.path}: {msg.name} has no signal {signal!r}")
+
+    def _rx_message(self, name: str, roles: tuple[str, ...]) -> RxMessage:
+        msg = self._message(name)
+        checks = self._checks.get(name, MessageChecks())
+        self._signal_check(msg, checks.counter)
+        self._signal_check(msg, checks.checksum)
+        counter_modulo = 0
+        if checks.counter is not None:
+            counter_modulo = 1 << msg.get_signal_by_name(checks.counter).length
+        checksum_fn = None
+        if checks.checksum is not None:
+            if checks.checksum_scheme is None:
+                raise InputError(f"{self.profile.path}: {name}: checksum without checksum_scheme")
+            try:
+                checksum_fn = scheme(checks.checksum_scheme)
+            except KeyError as exc:
+                raise InputError(f"{self.profile.path}: {name}: {exc.args[0]}") from None
+        rate = checks.rate_hz
+        if rate is None and msg.cycle_time:
+            rate = 1000.0 / msg.cycle_time
+        period = 1.0 / rate if rate else None
+        return RxMessage(
+            name=name,
+            frame_id=msg.frame_id,
+            is_extended=msg.is_extended_frame,
+            length=msg.length,
+            roles=roles,
+            dbc_message=msg,
+            counter=checks.counter,
+            counter_modulo=counter_modulo,
+            checksum=checks.checksum,
+            checksum_fn=checksum_fn,
+            period_s=period,
+            timeout_s=period * checks.timeout_periods if period else None,
+        )
+
+    def lookup(self, frame: can.Message) -> RxMessage:
+        """The profile's message for this frame, after the frame-level checks."""
+        if frame.is_error_frame:
+            raise Rejected("error_frame")
+        if frame.is_remote_frame:
+            raise Rejected("remote_frame")
+        rx = self.rx.get((frame.arbitration_id, bool(frame.is_extended_id)))
+        if rx is None:
+            raise Rejected("unknown_id")
+        if frame.is_fd and len(frame.data) > 8:
+            raise Rejected("fd_frame")
+        if len(frame.data) != rx.length:
+            raise Rejected("dlc_mismatch")
+        return rx
+
+    def decode(self, rx: RxMessage, data: bytes | bytearray) -> dict[str, float]:
+        """Decode and verify the checksum; raises Rejected."""
+        raw = bytes(data)
+        try:
+            decoded = rx.dbc_message.decode(raw, decode_choices=False, scaling=True)
+        except Exception:  # cantools: bad length or data for this message
+            raise Rejected("decode_error") from None
+        values: dict[str, float] = dict(decoded)  # type: ignore[arg-type]
+        if (
+            rx.checksum_fn is not None
+            and rx.checksum is not None
+            and int(values[rx.checksum]) != rx.checksum_fn(rx.frame_id, raw)
+        ):
+            raise Rejected("checksum")
+        return values
+
+    def measurements(self, rx: RxMessage, t: float, values: dict[str, float]) -> list[Measurement]:
+        """Typed measurements of a decoded frame (a message may serve several roles)."""
+        out: list[Measurement] = []
+        for role in rx.roles:
+            if role == ROLE_WHEEL_SPEEDS:
+                ws, k = self._ws, self._ws.scale
+                out.append(
+                    WheelSpeeds(
+                        t,
+                        values[ws.fl] * k,
+                        values[ws.fr] * k,
+                        values[ws.rl] * k,
+                        values[ws.rr] * k,
+                    )
+                )
+            elif role == ROLE_ACCELERATION:
+                out.append(Acceleration(t, values[self._acc.signal] * self._acc.scale))
+            elif role == ROLE_REFERENCE and self._ref is not None:
+                valid = True if self._ref.valid is None else bool(values[self._ref.valid])
+                out.append(
+                    ReferencePosition(t, values[self._ref.distance], values[self._ref.speed], valid)
+                )
+        for m in out:
+            for v in _floats(m):
+                if not math.isfinite(v):
+                    raise Rejected("non_finite")
+        return out
+
+    def encode(self, name: str, values: dict[str, float], counter: int = 0) -> bytes:
+        """Encode one message of the profile's DBC with its counter and checksum.
+
+        Values are clamped to each signal's range first (cantools raises past it), then
+        the checksum is computed over the encoded frame and written in.
+        """
+        msg = self._message(name)
+        checks = self._checks.get(name, MessageChecks())
+        full: dict[str, float] = {}
+        for sig in msg.signals:
+            v = float(values.get(sig.name, 0.0))
+            if sig.minimum is not None:
+                v = max(v, float(sig.minimum))
+            if sig.maximum is not None:
+                v = min(v, float(sig.maximum))
+            full[sig.name] = v
+        if checks.counter is not None:
+            full[checks.counter] = counter % (1 << msg.get_signal_by_name(checks.counter).length)
+        if checks.checksum is not None:
+            full[checks.checksum] = 0
+        data = msg.encode(full, scaling=True, strict=False)
+        if checks.checksum is not None and checks.checksum_scheme is not None:
+            full[checks.checksum] = scheme(checks.checksum_scheme)(msg.frame_id, data)
+            data = msg.encode(full, scaling=True, strict=False)
+        return bytes(data)
+
+    def frame(self, name: str, values: dict[str, float], counter: int, t: float) -> can.Message:
+        msg = self._message(name)
+        return can.Message(
+            timestamp=t,
+            arbitration_id=msg.frame_id,
+            is_extended_id=msg.is_extended_frame,
+            data=self.encode(name, values, counter),
+        )
+
+
+def _floats(m: Measurement) -> tuple[float, ...]:
+    if isinstance(m, WheelSpeeds):
+        return (m.fl, m.fr, m.rl, m.rr)
+    if isinstance(m, Acceleration):
+        return (m.a_sensor,)
+    return (m.s_m, m.v_mps)

@@ -1,0 +1,100 @@
+"""Vehicle profiles (``dbc/profiles/NAME.toml``): where a car's bus carries each measurement.
+
+Adding a car is a file, not code: the DBC(s), the message and signals of each wheel speed
+and of the longitudinal acceleration, unit scale and sign, the counter/checksum of each
+message, and where commands go if the car takes them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vehicle_stack.errors import InputError
+from vehicle_stack.tomlconf import from_dict, read_toml
+
+PROFILE_DIR = Path(__file__).resolve().parent.parent / "data" / "dbc" / "profiles"
+
+
+@dataclass(frozen=True)
+class MessageChecks:
+    """Rx checks of one message."""
+
+    counter: str | None = None
+    checksum: str | None = None
+    checksum_scheme: str | None = None
+    rate_hz: float | None = None  # None: from the DBC's GenMsgCycleTime
+    timeout_periods: float = 5.0
+
+
+@dataclass(frozen=True)
+class WheelSpeedSignals:
+    message: str
+    fl: str
+    fr: str
+    rl: str
+    rr: str
+    scale: float = 1.0  # decoded unit -> m/s
+
+
+@dataclass(frozen=True)
+class AccelerationSignal:
+    message: str
+    signal: str
+    scale: float = 1.0  # decoded unit -> m/s^2, sign included
+
+
+@dataclass(frozen=True)
+class ReferenceSignals:
+    message: str
+    distance: str
+    speed: str
+    valid: str | None = None
+
+
+@dataclass(frozen=True)
+class CommandSignals:
+    message: str
+    force: str
+    mode: str
+    v_ref: str | None = None
+
+
+@dataclass(frozen=True)
+class StatusSignals:
+    message: str
+    state: str
+    estimator_mode: str
+    faults: str
+    s_est: str
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    dbc: list[str]
+    wheel_speeds: WheelSpeedSignals
+    acceleration: AccelerationSignal
+    description: str = ""
+    messages: dict[str, MessageChecks] = field(default_factory=dict)
+    reference: ReferenceSignals | None = None
+    command: CommandSignals | None = None
+    status: StatusSignals | None = None
+    path: str = ""  # the file it was read from (set by load_profile)
+
+    def dbc_paths(self) -> list[Path]:
+        base = Path(self.path).parent
+        return [(base / p).resolve() for p in self.dbc]
+
+
+def load_profile(name_or_path: str) -> Profile:
+    """Load a profile by name (bundled ``dbc/profiles/NAME.toml``) or by path."""
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        path = PROFILE_DIR / f"{name_or_path}.toml"
+        if not path.exists():
+            known = sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
+            raise InputError(f"unknown profile {name_or_path!r} (known: {', '.join(known)})")
+    data = read_toml(path)
+    data["path"] = str(path)
+    return from_dict(Profile, data, str(path))

@@ -1,0 +1,191 @@
+"""The ``vehicle-stack`` command (also ``python -m vehicle_stack``).
+
+Every command that computes something takes ``--json`` and then prints exactly one JSON
+object on stdout; logs go to stderr. Exit code 0 on success, 2 on bad input with a
+one-line reason on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from vehicle_stack.config import load_config
+from vehicle_stack.errors import InputError
+
+log = logging.getLogger("vehicle_stack")
+
+BUNDLED_DRIVE = Path(__file__).resolve().parent / "data" / "replay" / "hilly-drive.blf"
+
+
+def _cmd_simulate(args: argparse.Namespace) -> dict[str, Any]:
+    from vehicle_stack.sim.export import simulate_to_log
+
+    return simulate_to_log(args.scenario, args.seed, Path(args.out))
+
+
+def _replay_json(args: argparse.Namespace, log_path: Path) -> dict[str, Any]:
+    from vehicle_stack.replay import resolve_inputs, run_replay
+
+    config = load_config(Path(args.config) if args.config else None)
+    inputs = resolve_inputs(
+        log_path,
+        config,
+        profile=args.profile,
+        map_path=Path(args.map) if args.map else None,
+        route_path=Path(args.route) if args.route else None,
+        plan_path=Path(args.plan) if args.plan else None,
+    )
+    if inputs.route is None:
+        log.warning(
+            "%s: no route (--route or manifest): the controller sends no commands", log_path
+        )
+    return run_replay(
+        inputs,
+        config,
+        out_log=Path(args.out_log) if args.out_log else None,
+        skip_bad=args.skip_bad,
+    )
+
+
+def _cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
+    return _replay_json(args, Path(args.log))
+
+
+def _cmd_demo(args: argparse.Namespace) -> dict[str, Any]:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = _replay_json(args, Path(args.log) if args.log else BUNDLED_DRIVE)
+    summary = out / "summary.json"
+    summary.write_text(json.dumps(result, indent=2) + "\n")
+    result["summary"] = str(summary)
+    if not args.json:
+        _print_demo_table(result)
+    return result
+
+
+def _print_demo_table(r: dict[str, Any]) -> None:
+    dr = r.get("dead_reckoning", {})
+    c = r["control"]
+    rows = [
+        ("log", r["log"]),
+        (
+            "frames (used / rejected)",
+            f"{r['frames']} ({r['frames_used']} / {sum(r['frames_rejected'].values())})",
+        ),
+        ("drive duration", f"{r['duration_s']:.1f} s"),
+        (
+            "dead reckoning RMSE / final",
+            f"{dr.get('rmse_m', float('nan')):.2f} m / "
+            f"{dr.get('final_error_m', float('nan')):.2f} m",
+        ),
+        ("commands", f"{c['commands']}  modes {c['modes']}"),
+        ("MPC solve p50 / p99", f"{c['solve_us_p50']:.0f} us / {c['solve_us_p99']:.0f} us"),
+        ("commanded traction energy", f"{c['energy_kwh']:.3f} kWh"),
+        ("realtime factor", f"{r['realtime_factor']:.0f}x"),
+        ("summary", r["summary"]),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{width}}  {v}")
+
+
+def _cmd_map_build(args: argparse.Namespace) -> dict[str, Any]:
+    import numpy as np
+
+    from vehicle_stack.grade_map import build_map
+
+    gm = build_map(Path(args.track), spacing_m=args.spacing, smoothing_m=args.smoothing)
+    gm.save_csv(Path(args.out))
+    return {
+        "length_m": gm.length_m,
+        "points": int(gm.s_m.size),
+        "grade_min": float(np.min(gm.grade)),
+        "grade_max": float(np.max(gm.grade)),
+        "out": args.out,
+    }
+
+
+def _add_replay_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", help="vehicle profile name or .toml path (default: config)")
+    p.add_argument("--map", help="grade map CSV (default: the log's manifest)")
+    p.add_argument("--route", help="route CSV (default: the log's manifest)")
+    p.add_argument("--plan", help="plan CSV with v_ref(s) (default: route's v_max)")
+    p.add_argument("--config", help="stack config TOML (every key optional)")
+    p.add_argument("--out-log", help="write the stack's frames to this log (any format)")
+    p.add_argument("--skip-bad", action="store_true", help="continue past unreadable records")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="vehicle-stack", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("demo", help="the bundled drive through the whole stack")
+    p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
+    p.add_argument("--log", help="another drive instead of the bundled one")
+    _add_replay_options(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("simulate", help="plant + sensors to a CAN log")
+    p.add_argument("--scenario", required=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="log file; format from the extension")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("replay", help="run the stack on a recorded log")
+    p.add_argument("log")
+    _add_replay_options(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_replay)
+
+    p = sub.add_parser("map", help="grade maps")
+    msub = p.add_subparsers(dest="map_command", required=True)
+    pb = msub.add_parser("build", help="grade map from a GPX or CSV elevation track")
+    pb.add_argument("track")
+    pb.add_argument("--out", required=True)
+    pb.add_argument("--spacing", type=float, default=5.0, help="grid spacing, m")
+    pb.add_argument("--smoothing", type=float, default=50.0, help="altitude smoothing window, m")
+    pb.add_argument("--json", action="store_true")
+    pb.set_defaults(func=_cmd_map_build)
+    return parser
+
+
+def _print_result(result: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result, sort_keys=False))
+        return
+    for key, value in result.items():
+        print(f"{key}: {json.dumps(value) if isinstance(value, dict | list) else value}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    func: Callable[[argparse.Namespace], dict[str, Any] | None] = args.func
+    try:
+        result = func(args)
+    except InputError as exc:
+        print(f"vehicle-stack: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    if result is not None and not (args.command == "demo" and not args.json):
+        _print_result(result, getattr(args, "json", False))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

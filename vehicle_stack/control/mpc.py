@@ -1,0 +1,151 @@
+"""Tracking MPC of the paper (Low-Level Controller, Eq. 14), solved with OSQP.
+
+min  sum_{k=1..N-1} (v_k - v_ref,k)^2 + W (v_N - v_ref,N)^2 + gamma sum_k u_k^2 + rho sum e_k^2
+s.t. v_{k+1} = v_k + Ts/m (u_k - F_airdrag(v_k) - F_rolling(p_k) - F_gravity(p_k))  (Eq. 7)
+     u_min <= u_k <= u_max,   v_min,k - e_k <= v_k <= v_max,k + e_k,  e_k >= 0
+
+The drag is linearized about the previous solution's predicted speeds (successive
+linearization); v_ref and the grade p come from the route, projected from space to time
+at constant speed over the horizon. The force is in kN inside the QP (OSQP converges far
+better scaled; see LIBRARY-NOTES). OSQP is set up once; each step only updates q, l, u
+and the values of A, and is warm started.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import osqp
+import scipy.sparse as sp
+
+from vehicle_stack.vehicle import VehicleParams
+
+Array = npt.NDArray[np.float64]
+KN = 1000.0
+
+
+@dataclass(frozen=True)
+class MpcResult:
+    u_n: float  # first input, N (clipped to the limits)
+    status: str
+    solved: bool
+    iterations: int
+    v_pred: Array  # v_1..v_N
+
+
+class TrackingMpc:
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        horizon: int,
+        ts_s: float,
+        gamma: float,
+        terminal_weight: float,
+        slack_weight: float,
+    ) -> None:
+        if horizon < 1:
+            raise ValueError("horizon must be >= 1")
+        self.p = vehicle
+        self.n = n = horizon
+        self.ts = ts_s
+        w = np.ones(n)
+        w[-1] = terminal_weight
+        self._w = w
+        # z = [u_0..u_{N-1}, v_1..v_N, e_1..e_N]
+        p_diag = np.concatenate([np.full(n, 2.0 * gamma), 2.0 * w, np.full(n, 2.0 * slack_weight)])
+        self._P = sp.diags(p_diag, format="csc")
+        rows, cols = [], []
+        # dynamics rows 0..n-1: v_{k+1} - alpha_k v_k - beta u_k = c_k
+        for k in range(n):
+            rows += [k, k]
+            cols += [n + k, k]  # v_{k+1}, u_k
+            if k > 0:
+                rows.append(k)
+                cols.append(n + k - 1)  # v_k
+        # u bounds rows n..2n-1; v upper rows 2n..3n-1; v lower rows 3n..4n-1; e >= 0 rows 4n..5n-1
+        for k in range(n):
+            rows.append(n + k)
+            cols.append(k)
+        for k in range(n):
+            rows += [2 * n + k, 2 * n + k]
+            cols += [n + k, 2 * n + k]
+        for k in range(n):
+            rows += [3 * n + k, 3 * n + k]
+            cols += [n + k, 2 * n + k]
+        for k in range(n):
+            rows.append(4 * n + k)
+            cols.append(2 * n + k)
+        self._rows = np.asarray(rows)
+        self._cols = np.asarray(cols)
+        order = sp.csc_matrix(
+            (np.arange(1, len(rows) + 1, dtype=float), (self._rows, self._cols)),
+            shape=(5 * n, 3 * n),
+        )
+        self._perm = order.data.astype(int) - 1  # csc data order -> our entry order
+        self._beta = KN * ts_s / vehicle.mass_kg
+        self._v_lin: Array | None = None
+        self._solver: osqp.OSQP | None = None
+
+    def _a_values(self, v_lin: Array) -> Array:
+        n, p = self.n, self.p
+        alpha = 1.0 - self.ts * 2.0 * p.drag_factor * v_lin / p.mass_kg
+        vals: list[float] = []
+        for k in range(n):
+            vals += [1.0, -self._beta]
+            if k > 0:
+                vals.append(-alpha[k])
+        vals += [1.0] * n
+        vals += [1.0, -1.0] * n
+        vals += [1.0, 1.0] * n
+        vals += [1.0] * n
+        return np.asarray(vals)[self._perm]
+
+    def solve(self, v0: float, v_ref: Array, grade: Array, v_min: Array, v_max: Array) -> MpcResult:
+        """One MPC step from measured speed v0 over the previewed v_ref, grade and bounds."""
+        n, p, ts = self.n, self.p, self.ts
+        v0 = max(float(v0), 0.0)
+        prev = self._v_lin  # successive linearization about the last prediction, shifted
+        v_lin = np.full(n, v0) if prev is None else np.concatenate([[v0], prev[1:]])
+        alpha = 1.0 - ts * 2.0 * p.drag_factor * v_lin / p.mass_kg
+        resist = p.mass_kg * p.g * (p.rolling_coefficient * np.sqrt(1.0 - grade**2) + grade)
+        c = ts / p.mass_kg * (p.drag_factor * v_lin**2 - resist)
+        eq = c.copy()
+        eq[0] += alpha[0] * v0
+        q = np.concatenate([np.zeros(n), -2.0 * self._w * v_ref, np.zeros(n)])
+        inf = np.full(n, np.inf)
+        lo = np.concatenate([eq, np.full(n, p.u_min_n / KN), -inf, v_min, np.zeros(n)])
+        hi = np.concatenate([eq, np.full(n, p.u_max_n / KN), v_max, inf, inf])
+        ax = self._a_values(v_lin)
+        if self._solver is None:
+            a = sp.csc_matrix(
+                (np.empty(self._rows.size), (self._rows, self._cols)), shape=(5 * n, 3 * n)
+            )
+            a.data[:] = ax
+            self._solver = osqp.OSQP()
+            self._solver.setup(
+                self._P,
+                q,
+                a,
+                lo,
+                hi,
+                verbose=False,
+                warm_starting=True,
+                polishing=False,
+                eps_abs=1e-5,
+                eps_rel=1e-5,
+                max_iter=4000,
+            )
+        else:
+            self._solver.update(q=q, l=lo, u=hi, Ax=ax)
+        res = self._solver.solve(raise_error=False)
+        status = str(res.info.status)
+        solved = status == "solved"
+        x = res.x
+        if not solved or x is None or not np.all(np.isfinite(x)):
+            self._v_lin = None
+            return MpcResult(0.0, status, False, int(res.info.iter), np.full(n, np.nan))
+        u = float(np.clip(x[0] * KN, p.u_min_n, p.u_max_n))
+        self._v_lin = np.asarray(x[n : 2 * n], dtype=float)
+        return MpcResult(u, status, True, int(res.info.iter), self._v_lin.copy())

@@ -1,0 +1,37 @@
+"""Regenerate omaha_nds15.csv (grade map of a real 15.9 km drive in Omaha, NE).
+
+Usage (from the repository root)::
+
+    python vehicle_stack/data/roads/make_omaha_nds15.py [SHARED_DATA_DIR]
+
+SHARED_DATA_DIR holds roads/driveplotr/nds_drive15.csv (default: ../shared/data next to the
+repository).  See README.md in this folder for the source, license and processing.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+SPACING_M = 5.0
+SMOOTHING_M = 200.0
+
+
+def main(argv: list[str]) -> int:
+    repo = HERE.parents[2]
+    if str(repo) not in sys.path:
+        sys.path.insert(0, str(repo))
+    from vehicle_stack.grade_map import GradeMap, load_track
+
+    shared = Path(argv[1]) if len(argv) > 1 else repo.parent / "shared" / "data"
+    lat, lon, alt = load_track(shared / "roads" / "driveplotr" / "nds_drive15.csv")
+    road = GradeMap.from_track(lat, lon, alt, spacing_m=SPACING_M, smoothing_m=SMOOTHING_M)
+    out = HERE / "omaha_nds15.csv"
+    road.save_csv(out)
+    print(f"{out}: {len(road.s_m)} samples, {road.length_m:.0f} m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

@@ -1,0 +1,642 @@
+"""Prior road-grade map p(s) for grade-map localization.
+
+The paper localizes the vehicle along a known road by comparing the measured road grade with
+a prior map ``p(s)``: ``p`` is the sine of the road slope angle and ``s`` the distance travelled
+*along the road* (not the horizontal distance).  Since ``dz/ds = sin(slope)`` when ``s`` is
+measured along the road, the grade is simply the derivative of the altitude profile.
+
+This module builds such a map from a recorded track (GPX or CSV with latitude, longitude and
+altitude) or from an altitude profile, stores it as a small CSV file
+(``s_m,altitude_m,grade``) and evaluates it (grade, its derivative and altitude at ``s``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, overload
+
+import numpy as np
+import numpy.typing as npt
+from scipy.signal import savgol_filter
+
+from vehicle_stack.errors import InputError
+
+FloatArray = npt.NDArray[np.float64]
+PathLike = str | os.PathLike[str]
+
+#: WGS84 mean Earth radius (m), used by the haversine distance.
+EARTH_RADIUS_M = 6371008.8
+#: Grades are clipped to this magnitude by :meth:`GradeMap.from_altitude` (30 % is steeper than
+#: any public road a car is driven on; larger values are GPS altitude artefacts).
+MAX_ABS_GRADE = 0.3
+#: Track points closer than this to the last kept point are dropped (standstill GPS jitter).
+MIN_POINT_SPACING_M = 0.5
+
+_MAP_COLUMNS = ("s_m", "altitude_m", "grade")
+_LAT_NAMES = ("lat", "latitude", "lat_deg")
+_LON_NAMES = ("lon", "lng", "long", "longitude", "lon_deg")
+_ALT_NAMES = ("ele", "alt", "altitude", "ele_m", "elevation", "altitude_m", "alt_m")
+
+
+@dataclass(frozen=True, eq=False)
+class GradeMap:
+    """Prior road-grade map p(s) of the paper (Localization: Road Grade Map Generation).
+
+    ``s_m`` is the distance along the road (strictly increasing, m), ``altitude_m`` the altitude
+    (m) and ``grade`` the road grade ``sin(slope angle) = d altitude / d s``.  Between samples
+    the grade and the altitude are interpolated linearly; outside ``[s_min, s_max]`` they are
+    held at the end values.  The arrays are stored as read-only float64 copies.
+
+    ``eq=False``: two maps compare by identity (element-wise array comparison has no single
+    truth value); compare the arrays explicitly when needed.
+    """
+
+    s_m: FloatArray
+    altitude_m: FloatArray
+    grade: FloatArray
+    _dgrade: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        arrays: dict[str, FloatArray] = {}
+        for name in _MAP_COLUMNS:
+            value = getattr(self, name)
+            try:
+                arr = np.array(value, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"grade map: {name} is not numeric ({exc})") from None
+            if arr.ndim != 1:
+                raise InputError(f"grade map: {name} must be 1-D, got shape {arr.shape}")
+            arrays[name] = arr
+        s, z, p = arrays["s_m"], arrays["altitude_m"], arrays["grade"]
+        if not len(s) == len(z) == len(p):
+            raise InputError(
+                f"grade map: s_m, altitude_m and grade differ in length "
+                f"({len(s)}, {len(z)}, {len(p)})"
+            )
+        if len(s) < 2:
+            raise InputError(f"grade map: needs at least 2 samples, got {len(s)}")
+        for name, arr in arrays.items():
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                raise InputError(
+                    f"grade map: {name} has {bad.size} non-finite value(s), first at index {bad[0]}"
+                )
+        ds = np.diff(s)
+        bad = np.flatnonzero(ds <= 0.0)
+        if bad.size:
+            i = int(bad[0]) + 1
+            raise InputError(
+                f"grade map: s_m must be strictly increasing, s_m[{i}]={s[i]!r} <= "
+                f"s_m[{i - 1}]={s[i - 1]!r}"
+            )
+        bad = np.flatnonzero(np.abs(p) >= 1.0)
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(
+                f"grade map: |grade| must be < 1 (grade = sin of the slope), grade[{i}]={p[i]!r}"
+            )
+        dgrade = np.diff(p) / ds
+        for name, arr in (*arrays.items(), ("_dgrade", dgrade)):
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def s_min(self) -> float:
+        """First distance of the map (m)."""
+        return float(self.s_m[0])
+
+    @property
+    def s_max(self) -> float:
+        """Last distance of the map (m)."""
+        return float(self.s_m[-1])
+
+    @property
+    def length_m(self) -> float:
+        """Length of road covered by the map (m)."""
+        return self.s_max - self.s_min
+
+    # ------------------------------------------------------------------ evaluation
+    @overload
+    def grade_at(self, s: float) -> float: ...
+    @overload
+    def grade_at(self, s: npt.NDArray[np.floating[Any] | np.integer[Any]]) -> FloatArray: ...
+    @overload
+    def grade_at(self, s: npt.ArrayLike) -> float | FloatArray: ...
+    def grade_at(self, s: npt.ArrayLike) -> float | FloatArray:
+        """Grade p(s), linear between samples, clamped to the end values outside the map."""
+        return _scalar_or_array(np.interp(np.asarray(s, np.float64), self.s_m, self.grade), s)
+
+    @overload
+    def dgrade_ds_at(self, s: float) -> float: ...
+    @overload
+    def dgrade_ds_at(self, s: npt.NDArray[np.floating[Any] | np.integer[Any]]) -> FloatArray: ...
+    @overload
+    def dgrade_ds_at(self, s: npt.ArrayLike) -> float | FloatArray: ...
+    def dgrade_ds_at(self, s: npt.ArrayLike) -> float | FloatArray:
+        """dp/ds (1/m): slope of the segment containing ``s``; 0 outside ``[s_min, s_max]``.
+
+        At a sample the segment to its right is used (the last segment at ``s_max``).  NaN in,
+        NaN out.
+        """
+        s_arr = np.asarray(s, dtype=np.float64)
+        idx = np.clip(np.searchsorted(self.s_m, s_arr, side="right") - 1, 0, len(self._dgrade) - 1)
+        inside = (s_arr >= self.s_m[0]) & (s_arr <= self.s_m[-1])
+        out = np.where(inside, self._dgrade[idx], 0.0)
+        out = np.where(np.isnan(s_arr), np.nan, out)
+        return _scalar_or_array(out, s)
+
+    @overload
+    def altitude_at(self, s: float) -> float: ...
+    @overload
+    def altitude_at(self, s: npt.NDArray[np.floating[Any] | np.integer[Any]]) -> FloatArray: ...
+    @overload
+    def altitude_at(self, s: npt.ArrayLike) -> float | FloatArray: ...
+    def altitude_at(self, s: npt.ArrayLike) -> float | FloatArray:
+        """Altitude (m), linear between samples, clamped to the end values outside the map."""
+        return _scalar_or_array(np.interp(np.asarray(s, np.float64), self.s_m, self.altitude_m), s)
+
+    def contains(self, s: float) -> bool:
+        """True when ``s`` lies in ``[s_min, s_max]``."""
+        return bool(self.s_min <= s <= self.s_max)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_altitude(
+        cls,
+        s_m: npt.ArrayLike,
+        altitude_m: npt.ArrayLike,
+        *,
+        spacing_m: float = 5.0,
+        smoothing_m: float = 50.0,
+    ) -> GradeMap:
+        """Build a map from an altitude profile over distance *along the road* ``s_m``.
+
+        (If your distance is horizontal, convert it to along-road distance first, or use
+        :meth:`from_track`.)
+
+        1. The samples are sorted by ``s``; samples sharing the same ``s`` are averaged.
+        2. The altitude is resampled by linear interpolation on a uniform grid
+           ``s_0 + k * spacing_m`` (the trailing remainder shorter than ``spacing_m`` is
+           dropped; a profile shorter than ``spacing_m`` keeps its two end points).  Gaps in
+           the data (e.g. GPS dropouts) are bridged linearly.
+        3. The altitude is smoothed with a Savitzky-Golay filter (polynomial order 2, window
+           ``smoothing_m / spacing_m`` samples rounded to an odd number, ``mode="interp"`` so
+           the ends are fitted rather than padded).  A local quadratic keeps crests and sags
+           (vertical curves of a road are parabolas) while removing the GPS altitude noise,
+           which a moving average of the same width would flatten.  Windows shorter than 3
+           samples disable the smoothing; windows longer than the profile are shortened.
+        4. ``grade = d altitude / d s`` by central differences (:func:`numpy.gradient`) of the
+           smoothed altitude, clipped to ``|grade| <= 0.3`` (steeper values are artefacts).
+        """
+        s, z = _finite_profile(s_m, altitude_m, "from_altitude")
+        grid, z_smooth = _smooth_profile(s, z, spacing_m, smoothing_m)
+        grade = np.clip(np.gradient(z_smooth, grid), -MAX_ABS_GRADE, MAX_ABS_GRADE)
+        return cls(grid, z_smooth, grade)
+
+    @classmethod
+    def from_track(
+        cls,
+        lat_deg: npt.ArrayLike,
+        lon_deg: npt.ArrayLike,
+        altitude_m: npt.ArrayLike,
+        *,
+        spacing_m: float = 5.0,
+        smoothing_m: float = 50.0,
+    ) -> GradeMap:
+        """Build a map from a GPS track (WGS84 latitude/longitude in degrees, altitude in m).
+
+        1. Points with a non-finite or out-of-range latitude/longitude/altitude are dropped.
+        2. Points closer than 0.5 m (haversine) to the last kept point are dropped, which
+           removes repeated fixes and standstill jitter that would otherwise add distance.
+        3. The horizontal distance ``h`` is the cumulated haversine distance (mean Earth radius
+           6371008.8 m) between consecutive kept points.
+        4. The altitude is smoothed over ``h`` as in :meth:`from_altitude`, and the along-road
+           distance is ``s = cumsum(sqrt(dh**2 + dz**2))`` with ``dz`` taken from the
+           *smoothed* altitude, so that GPS altitude noise does not inflate ``s``.
+        5. :meth:`from_altitude` is applied to the raw altitudes over ``s`` (one smoothing of
+           the final profile; step 4's smoothing only serves to measure ``s``).
+
+        The map starts at ``s = 0`` at the first kept point.
+        """
+        lat, lon, alt = _float_arrays(
+            ("lat_deg", lat_deg), ("lon_deg", lon_deg), ("alt", altitude_m)
+        )
+        if not len(lat) == len(lon) == len(alt):
+            raise InputError(
+                f"from_track: lat, lon and altitude differ in length ({len(lat)}, {len(lon)}, "
+                f"{len(alt)})"
+            )
+        with np.errstate(invalid="ignore"):
+            ok = (
+                np.isfinite(lat)
+                & np.isfinite(lon)
+                & np.isfinite(alt)
+                & (np.abs(lat) <= 90.0)
+                & (np.abs(lon) <= 180.0)
+            )
+        lat, lon, alt = lat[ok], lon[ok], alt[ok]
+        if len(lat) < 2:
+            raise InputError(
+                f"from_track: needs at least 2 points with latitude, longitude and altitude, "
+                f"got {len(lat)}"
+            )
+        keep = _keep_moving(np.radians(lat), np.radians(lon), MIN_POINT_SPACING_M)
+        lat, lon, alt = lat[keep], lon[keep], alt[keep]
+        if len(lat) < 2:
+            raise InputError(
+                f"from_track: all points lie within {MIN_POINT_SPACING_M} m of the first one"
+            )
+        dh = haversine_m(lat[:-1], lon[:-1], lat[1:], lon[1:])
+        h = np.concatenate(([0.0], np.cumsum(dh)))
+        grid, z_grid = _smooth_profile(h, alt, spacing_m, smoothing_m)
+        z_smooth = np.interp(h, grid, z_grid)
+        dz = np.diff(z_smooth)
+        s = np.concatenate(([0.0], np.cumsum(np.hypot(dh, dz))))
+        return cls.from_altitude(s, alt, spacing_m=spacing_m, smoothing_m=smoothing_m)
+
+    # ------------------------------------------------------------------ file I/O
+    def save_csv(self, path: PathLike) -> None:
+        """Write ``s_m,altitude_m,grade`` (header line, then ``%.4f,%.4f,%.8f`` rows)."""
+        s_fmt = "%.4f"
+        if np.any(np.diff(np.round(self.s_m, 4)) <= 0.0):
+            s_fmt = "%.17g"  # samples closer than 0.1 mm: keep them distinct
+        try:
+            np.savetxt(
+                path,
+                np.column_stack((self.s_m, self.altitude_m, self.grade)),
+                fmt=(s_fmt, "%.4f", "%.8f"),
+                delimiter=",",
+                header=",".join(_MAP_COLUMNS),
+                comments="",
+            )
+        except OSError as exc:
+            raise InputError(f"{path}: cannot write grade map ({exc.strerror or exc})") from None
+
+    @classmethod
+    def load_csv(cls, path: PathLike) -> GradeMap:
+        """Read a map written by :meth:`save_csv` (or any CSV with these columns).
+
+        Columns are found by header name (case-insensitive, any order, extra columns
+        ignored): ``s_m`` and ``altitude_m`` are required; ``grade`` is optional and computed
+        from the altitude by :func:`numpy.gradient` over ``s_m`` when absent.  ``s_m`` may be
+        non-uniform but must be strictly increasing.  Blank lines and lines starting with
+        ``#`` are skipped.  Errors raise :class:`InputError` naming the file and the line.
+        """
+        table = _read_csv(path)
+        s = table.column("s_m", allow_blank=False)
+        z = table.column("altitude_m", allow_blank=False)
+        if len(s) < 2:
+            raise InputError(f"{path}: needs at least 2 data rows, got {len(s)}")
+        bad = np.flatnonzero(np.diff(s) <= 0.0)
+        if bad.size:
+            i = int(bad[0]) + 1
+            raise InputError(
+                f"{path}:{table.lines[i]}: s_m must be strictly increasing "
+                f"({s[i]!r} after {s[i - 1]!r})"
+            )
+        if table.has("grade"):
+            p = table.column("grade", allow_blank=False)
+            bad = np.flatnonzero(np.abs(p) >= 1.0)
+            if bad.size:
+                i = int(bad[0])
+                raise InputError(
+                    f"{path}:{table.lines[i]}: |grade| must be < 1 (sine of the slope), "
+                    f"got {p[i]!r}"
+                )
+        else:
+            p = np.gradient(z, s)
+        try:
+            return cls(s, z, p)
+        except InputError as exc:
+            raise InputError(f"{path}: {exc}") from None
+
+
+# ---------------------------------------------------------------------- track files
+def load_track(path: PathLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Read latitude, longitude (degrees) and altitude (m) of a GPX or CSV track.
+
+    GPX (1.0 or 1.1, any namespace): all ``trkpt`` of all ``trk``/``trkseg`` in file order;
+    when the file has no track point, the ``rtept`` of its routes (a file with both is taken to
+    hold a recorded track plus a planned route of the same trip, so only the track is used).
+    Waypoints are ignored.  A point without ``<ele>`` gets NaN altitude (``from_track`` drops
+    it).
+
+    CSV: columns found by header name, case-insensitive: ``lat``/``latitude``,
+    ``lon``/``lng``/``longitude`` and ``ele``/``alt``/``altitude``/``ele_m`` (or
+    ``elevation``/``altitude_m``/``alt_m``).  Empty fields read as NaN.
+
+    Files ending in anything but ``.gpx``/``.csv`` are sniffed (``<`` first means GPX).
+    """
+    p = Path(path)
+    if _is_gpx(p):
+        lat, lon, alt = _load_gpx(p)
+    else:
+        table = _read_csv(p)
+        lat = table.column(table.find(_LAT_NAMES, "latitude"), allow_blank=True)
+        lon = table.column(table.find(_LON_NAMES, "longitude"), allow_blank=True)
+        alt = table.column(table.find(_ALT_NAMES, "altitude"), allow_blank=True)
+    if len(lat) == 0:
+        raise InputError(f"{path}: no track points")
+    if not np.any(np.isfinite(alt)):
+        raise InputError(f"{path}: no track point has an elevation")
+    return lat, lon, alt
+
+
+def build_map(path: PathLike, *, spacing_m: float = 5.0, smoothing_m: float = 50.0) -> GradeMap:
+    """Build a grade map from a file.
+
+    - GPX, or CSV with latitude/longitude/altitude columns: :func:`load_track` then
+      :meth:`GradeMap.from_track`.
+    - CSV with ``s_m`` and ``altitude_m`` (along-road profile): when it also has a ``grade``
+      column it is a finished map and is loaded as is (:meth:`GradeMap.load_csv`, no second
+      smoothing); otherwise :meth:`GradeMap.from_altitude` with ``spacing_m``/``smoothing_m``.
+    """
+    p = Path(path)
+    if not _is_gpx(p):
+        table = _read_csv(p)
+        if table.has("s_m") and table.has("altitude_m"):
+            if table.has("grade"):
+                return GradeMap.load_csv(p)
+            s = table.column("s_m", allow_blank=False)
+            z = table.column("altitude_m", allow_blank=False)
+            try:
+                return GradeMap.from_altitude(s, z, spacing_m=spacing_m, smoothing_m=smoothing_m)
+            except InputError as exc:
+                raise InputError(f"{path}: {exc}") from None
+    lat, lon, alt = load_track(p)
+    try:
+        return GradeMap.from_track(lat, lon, alt, spacing_m=spacing_m, smoothing_m=smoothing_m)
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+
+
+def haversine_m(
+    lat1_deg: npt.ArrayLike,
+    lon1_deg: npt.ArrayLike,
+    lat2_deg: npt.ArrayLike,
+    lon2_deg: npt.ArrayLike,
+) -> FloatArray:
+    """Great-circle distance (m) on the WGS84 mean sphere, element-wise."""
+    lat1, lon1 = np.radians(lat1_deg), np.radians(lon1_deg)
+    lat2, lon2 = np.radians(lat2_deg), np.radians(lon2_deg)
+    a = (
+        np.sin((lat2 - lat1) / 2.0) ** 2
+        + np.cos(lat1) * np.cos(lat2) * np.sin((lon2 - lon1) / 2.0) ** 2
+    )
+    d: FloatArray = 2.0 * EARTH_RADIUS_M * np.arcsin(np.sqrt(np.clip(a, 0.0, 1.0)))
+    return d
+
+
+# ---------------------------------------------------------------------- helpers
+def _scalar_or_array(value: npt.ArrayLike, like: npt.ArrayLike) -> float | FloatArray:
+    """A float for a scalar query, an array for an array (an ndarray, even 0-d, or a list)."""
+    arr = np.asarray(value, dtype=np.float64)
+    if np.ndim(like) == 0 and not isinstance(like, np.ndarray):
+        return float(arr)
+    return arr
+
+
+def _float_arrays(*named: tuple[str, npt.ArrayLike]) -> list[FloatArray]:
+    out = []
+    for name, value in named:
+        try:
+            arr = np.array(value, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{name} is not numeric ({exc})") from None
+        out.append(arr)
+    return out
+
+
+def _finite_profile(
+    s_m: npt.ArrayLike, altitude_m: npt.ArrayLike, where: str
+) -> tuple[FloatArray, FloatArray]:
+    """Sorted unique-s profile (duplicates averaged); non-finite input is an error."""
+    s, z = _float_arrays(("s_m", s_m), ("altitude_m", altitude_m))
+    if len(s) != len(z):
+        raise InputError(f"{where}: s_m and altitude_m differ in length ({len(s)}, {len(z)})")
+    for name, arr in (("s_m", s), ("altitude_m", z)):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise InputError(
+                f"{where}: {name} has {bad.size} non-finite value(s), first at index {bad[0]}"
+            )
+    s_u, inverse = np.unique(s, return_inverse=True)
+    if len(s_u) < 2:
+        raise InputError(f"{where}: needs at least 2 distinct s_m values, got {len(s_u)}")
+    z_u = np.bincount(inverse, weights=z) / np.bincount(inverse)
+    return s_u, z_u
+
+
+def _smooth_profile(
+    s: FloatArray, z: FloatArray, spacing_m: float, smoothing_m: float
+) -> tuple[FloatArray, FloatArray]:
+    """Resample ``z(s)`` (s sorted, unique) to a uniform grid and Savitzky-Golay smooth it."""
+    if not (math.isfinite(spacing_m) and spacing_m > 0.0):
+        raise InputError(f"spacing_m must be a positive number, got {spacing_m!r}")
+    if not (math.isfinite(smoothing_m) and smoothing_m >= 0.0):
+        raise InputError(f"smoothing_m must be a number >= 0, got {smoothing_m!r}")
+    length = float(s[-1] - s[0])
+    n_steps = math.floor(length / spacing_m + 1e-9)
+    if n_steps >= 1:
+        grid = s[0] + spacing_m * np.arange(n_steps + 1, dtype=np.float64)
+    else:
+        grid = np.array([s[0], s[-1]], dtype=np.float64)
+    z_grid = np.interp(grid, s, z)
+    window = round(smoothing_m / spacing_m)
+    if window % 2 == 0:
+        window += 1
+    if window > len(grid):
+        window = len(grid) if len(grid) % 2 == 1 else len(grid) - 1
+    if window >= 3:
+        z_grid = savgol_filter(z_grid, window, 2, mode="interp")
+    return grid, np.asarray(z_grid, dtype=np.float64)
+
+
+def _keep_moving(lat_rad: FloatArray, lon_rad: FloatArray, min_m: float) -> npt.NDArray[np.bool_]:
+    """Mask of the points at least ``min_m`` from the previously kept point (first kept).
+
+    Sequential by nature (which point is "last kept" depends on the earlier decisions), so a
+    plain loop; consecutive points already farther apart than ``min_m`` from their predecessor
+    *and* whose predecessor was kept need no distance computation, which is the common case.
+    """
+    n = len(lat_rad)
+    step = _haversine_rad(lat_rad[:-1], lon_rad[:-1], lat_rad[1:], lon_rad[1:])
+    keep = np.ones(n, dtype=bool)
+    if n < 2 or bool(np.all(step >= min_m)):
+        return keep
+    lat_l, lon_l = lat_rad.tolist(), lon_rad.tolist()
+    cos_l = np.cos(lat_rad).tolist()
+    step_l = step.tolist()
+    last = 0
+    prev_kept = True
+    for i in range(1, n):
+        if prev_kept and step_l[i - 1] >= min_m:
+            last, prev_kept = i, True
+            continue
+        a = (
+            math.sin((lat_l[i] - lat_l[last]) / 2.0) ** 2
+            + cos_l[i] * cos_l[last] * math.sin((lon_l[i] - lon_l[last]) / 2.0) ** 2
+        )
+        d = 2.0 * EARTH_RADIUS_M * math.asin(math.sqrt(min(max(a, 0.0), 1.0)))
+        if d >= min_m:
+            last, prev_kept = i, True
+        else:
+            keep[i] = False
+            prev_kept = False
+    return keep
+
+
+def _haversine_rad(
+    lat1: FloatArray, lon1: FloatArray, lat2: FloatArray, lon2: FloatArray
+) -> FloatArray:
+    a = (
+        np.sin((lat2 - lat1) / 2.0) ** 2
+        + np.cos(lat1) * np.cos(lat2) * np.sin((lon2 - lon1) / 2.0) ** 2
+    )
+    d: FloatArray = 2.0 * EARTH_RADIUS_M * np.arcsin(np.sqrt(np.clip(a, 0.0, 1.0)))
+    return d
+
+
+def _is_gpx(path: Path) -> bool:
+    suffix = path.suffix.lower()
+    if suffix in (".gpx", ".xml"):
+        return True
+    if suffix == ".csv":
+        return False
+    try:
+        with path.open("rb") as f:
+            head = f.read(256).lstrip(b"\xef\xbb\xbf \t\r\n")
+    except OSError:
+        return False  # _read_csv reports the error
+    return head.startswith(b"<")
+
+
+def _local(tag: str) -> str:
+    return tag.rsplit("}", 1)[-1]
+
+
+def _load_gpx(path: Path) -> tuple[FloatArray, FloatArray, FloatArray]:
+    try:
+        root = ET.parse(path).getroot()
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except ET.ParseError as exc:
+        line = exc.position[0]
+        raise InputError(f"{path}:{line}: not a valid GPX/XML file ({exc})") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if _local(root.tag) != "gpx":
+        raise InputError(f"{path}: not a GPX file (root element <{_local(root.tag)}>)")
+    points = [el for el in root.iter() if _local(el.tag) == "trkpt"]
+    kind = "trkpt"
+    if not points:
+        points = [el for el in root.iter() if _local(el.tag) == "rtept"]
+        kind = "rtept"
+    lat = np.empty(len(points))
+    lon = np.empty(len(points))
+    alt = np.full(len(points), np.nan)
+    for i, pt in enumerate(points):
+        try:
+            lat[i] = float(pt.attrib["lat"])
+            lon[i] = float(pt.attrib["lon"])
+        except (KeyError, ValueError):
+            raise InputError(
+                f"{path}: {kind} #{i + 1} has a missing or bad lat/lon attribute ({pt.attrib!r})"
+            ) from None
+        for child in pt:
+            if _local(child.tag) == "ele":
+                text = (child.text or "").strip()
+                if text:
+                    try:
+                        alt[i] = float(text)
+                    except ValueError:
+                        raise InputError(
+                            f"{path}: {kind} #{i + 1} has a bad <ele> value {text!r}"
+                        ) from None
+                break
+    return lat, lon, alt
+
+
+@dataclass(frozen=True)
+class _CsvTable:
+    """Rows of a CSV file with its header, keeping the line number of each row."""
+
+    path: str
+    header: list[str]
+    rows: list[list[str]]
+    lines: list[int]
+
+    def has(self, name: str) -> bool:
+        return name in self.header
+
+    def find(self, names: Sequence[str], what: str) -> str:
+        for name in names:
+            if name in self.header:
+                return name
+        raise InputError(
+            f"{self.path}: no {what} column (expected one of {', '.join(names)}; "
+            f"header: {','.join(self.header)})"
+        )
+
+    def column(self, name: str, *, allow_blank: bool) -> FloatArray:
+        if name not in self.header:
+            raise InputError(
+                f"{self.path}: missing column {name!r} (header: {','.join(self.header)})"
+            )
+        j = self.header.index(name)
+        out = np.empty(len(self.rows))
+        for i, (row, line) in enumerate(zip(self.rows, self.lines, strict=True)):
+            text = row[j].strip() if j < len(row) else ""
+            if not text:
+                if allow_blank:
+                    out[i] = np.nan
+                    continue
+                raise InputError(f"{self.path}:{line}: empty value in column {name!r}")
+            try:
+                value = float(text)
+            except ValueError:
+                raise InputError(
+                    f"{self.path}:{line}: column {name!r}: {text!r} is not a number"
+                ) from None
+            if not allow_blank and not math.isfinite(value):
+                raise InputError(f"{self.path}:{line}: column {name!r}: non-finite value {text}")
+            out[i] = value
+        return out
+
+
+def _read_csv(path: PathLike) -> _CsvTable:
+    name = str(path)
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            reader = csv.reader(f)
+            header: list[str] | None = None
+            rows: list[list[str]] = []
+            lines: list[int] = []
+            for row in reader:
+                if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
+                    continue
+                if header is None:
+                    header = [c.strip().lower() for c in row]
+                    continue
+                rows.append(row)
+                lines.append(reader.line_num)
+    except FileNotFoundError:
+        raise InputError(f"{name}: file not found") from None
+    except IsADirectoryError:
+        raise InputError(f"{name}: is a directory, not a CSV file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{name}: not a text CSV file (not UTF-8)") from None
+    except csv.Error as exc:
+        raise InputError(f"{name}:{reader.line_num}: not a valid CSV file ({exc})") from None
+    except OSError as exc:
+        raise InputError(f"{name}: cannot read ({exc.strerror or exc})") from None
+    if header is None:
+        raise InputError(f"{name}: empty file (no header line)")
+    return _CsvTable(name, header, rows, lines)

@@ -1,0 +1,226 @@
+"""The control loop: frames in, command frames (and stage messages) out.
+
+One thread of control. Frames are handled in timestamp order and the frame's own
+timestamp is the clock (kernel rx time live, log time in replay); the same object runs
+live and in replay. Every frame ends up used or rejected with a reason.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import can
+
+from vehicle_stack.can.codec import Codec, Rejected
+from vehicle_stack.can.rx_checks import RxChecks
+from vehicle_stack.config import Config
+from vehicle_stack.control.mpc import TrackingMpc
+from vehicle_stack.control.safety import SafetyGate
+from vehicle_stack.estimation.dead_reckoning import DeadReckoning
+from vehicle_stack.messages import (
+    Acceleration,
+    CommandMode,
+    EstimatorMode,
+    ForceCommand,
+    ReferencePosition,
+    StackState,
+    WheelSpeeds,
+)
+from vehicle_stack.planning.reference import References
+
+LATE_WINDOW_S = 0.05  # frames older than the clock by more than this are rejected
+MAX_GAP_S = 1.0  # a timestamp jump past this is a gap: nothing is integrated across it
+
+
+@dataclass
+class PositionErrors:
+    """Errors of an estimator against the reference unit, sampled at its frames."""
+
+    errors: list[float] = field(default_factory=list)
+
+    def add(self, e: float) -> None:
+        self.errors.append(e)
+
+    def summary(self) -> dict[str, float]:
+        if not self.errors:
+            return {}
+        sq = sum(e * e for e in self.errors) / len(self.errors)
+        return {
+            "rmse_m": math.sqrt(sq),
+            "final_error_m": abs(self.errors[-1]),
+            "max_error_m": max(abs(e) for e in self.errors),
+        }
+
+
+class Pipeline:
+    def __init__(
+        self,
+        config: Config,
+        codec: Codec,
+        references: References | None,
+        publish: Callable[[str, object], None] | None = None,
+    ) -> None:
+        self.config = config
+        self.codec = codec
+        self.references = references
+        self.publish = publish
+        self.rx = RxChecks()
+        self.dead_reckoning = DeadReckoning(s_m=config.estimator.s0_m)
+        mpc = config.mpc
+        self.mpc = TrackingMpc(
+            config.vehicle, mpc.horizon, mpc.ts_s, mpc.gamma, mpc.terminal_weight, mpc.slack_weight
+        )
+        self.safety = SafetyGate(config.vehicle, config.safety, mpc.ts_s)
+        self.t0_us: int | None = None
+        self.clock = -math.inf
+        self.next_control: float | None = None
+        self.next_status: float | None = None
+        self.last_wheel_t = -math.inf
+        self.a_sensor: float | None = None
+        self.frames = 0
+        self.used = 0
+        self.rejected: Counter[str] = Counter()
+        self.gaps = 0
+        self.commands: list[ForceCommand] = []
+        self.solve_ns: list[int] = []
+        self.solver_failures = 0
+        self.dr_errors = PositionErrors()
+        self._cmd_counter = 0
+        self._status_counter = 0
+        self._cmd = codec.profile.command
+        self._status = codec.profile.status
+
+    # -- clock ---------------------------------------------------------------------------
+    def _time(self, timestamp: float) -> float:
+        """Seconds since the first frame, via whole microseconds so that every log format
+        (absolute or relative stamps) gives the same clock."""
+        us = round(timestamp * 1e6)
+        if self.t0_us is None:
+            self.t0_us = us
+        return (us - self.t0_us) * 1e-6
+
+    def _abs_time(self, t: float) -> float:
+        return ((self.t0_us or 0) + round(t * 1e6)) * 1e-6
+
+    # -- frames --------------------------------------------------------------------------
+    def process(self, frame: can.Message) -> list[can.Message]:
+        """Handle one received frame; returns the frames to send (commands, status)."""
+        self.frames += 1
+        ts = frame.timestamp
+        if not isinstance(ts, float | int) or not math.isfinite(ts):
+            self.rejected["bad_timestamp"] += 1
+            return []
+        t = self._time(float(ts))
+        if t < self.clock - LATE_WINDOW_S:
+            self.rejected["timestamp_backwards"] += 1
+            return []
+        if t - self.clock > MAX_GAP_S and self.clock > -math.inf:
+            self.gaps += 1
+        self.clock = max(self.clock, t)
+        try:
+            rx = self.codec.lookup(frame)
+            values = self.codec.decode(rx, frame.data)
+            self.rx.check_counter(rx, values)
+            measurements = self.codec.measurements(rx, t, values)
+        except Rejected as r:
+            self.rejected[r.reason] += 1
+            return self._tick(self.clock)
+        self.used += 1
+        self.rx.received(rx, t)
+        for m in measurements:
+            if isinstance(m, WheelSpeeds):
+                self._on_wheel_speeds(m)
+            elif isinstance(m, Acceleration):
+                self.a_sensor = m.a_sensor
+            elif isinstance(m, ReferencePosition):
+                self._on_reference(m)
+        return self._tick(self.clock)
+
+    def poll(self, timestamp: float) -> list[can.Message]:
+        """Run the control ticks due at ``timestamp`` when no frame arrives (live mode)."""
+        if self.t0_us is None:
+            return []
+        t = self._time(timestamp)
+        if t <= self.clock:
+            return []
+        self.clock = t
+        return self._tick(t)
+
+    def _on_wheel_speeds(self, m: WheelSpeeds) -> None:
+        dr = self.dead_reckoning
+        if dr.t is not None and m.t - dr.t > MAX_GAP_S:
+            dr.t = None  # do not integrate across a gap in the wheel speeds
+        dr.update(m.t, m.v_m)
+        self.last_wheel_t = max(self.last_wheel_t, m.t)
+
+    def _on_reference(self, m: ReferencePosition) -> None:
+        if m.valid and self.dead_reckoning.t is not None:
+            self.dr_errors.add(self.dead_reckoning.position_at(m.t) - m.s_m)
+
+    # -- control -------------------------------------------------------------------------
+    def _tick(self, t: float) -> list[can.Message]:
+        out: list[can.Message] = []
+        ts = self.config.mpc.ts_s
+        # Control starts once the estimator has its first wheel speed.
+        if self.references is not None and self._cmd is not None and self.last_wheel_t > -math.inf:
+            if self.next_control is None:
+                self.next_control = t
+            if t >= self.next_control:
+                out.append(self._control(t))
+                self.next_control += ts
+                if self.next_control <= t:  # fell behind (gap): resynchronize
+                    self.next_control = t + ts
+        if self._status is not None:
+            if self.next_status is None:
+                self.next_status = t
+            if t >= self.next_status:
+                out.append(self._status_frame(t))
+                self.next_status = max(self.next_status + self.config.status_period_s, t)
+        return out
+
+    def _control(self, t: float) -> can.Message:
+        assert self.references is not None and self._cmd is not None
+        cfg = self.config.mpc
+        s = self.dead_reckoning.position_at(t)
+        v = self.dead_reckoning.v_mps
+        preview = self.references.preview(s, v, cfg.horizon, cfg.ts_s, cfg.min_preview_speed_mps)
+        start = time.perf_counter_ns()
+        result = self.mpc.solve(v, preview.v_ref, preview.grade, preview.v_min, preview.v_max)
+        self.solve_ns.append(time.perf_counter_ns() - start)
+        if not result.solved:
+            self.solver_failures += 1
+        age = t - self.last_wheel_t
+        u, mode = self.safety.apply(t, cfg.ts_s, result.u_n if result.solved else None, age)
+        v_ref = float(self.references.v_ref_at(s))
+        cmd = ForceCommand(t, u, mode, v, v_ref, result.u_n, self.solve_ns[-1] / 1e3, result.status)
+        self.commands.append(cmd)
+        if self.publish is not None:
+            self.publish("command", cmd)
+        values = {self._cmd.force: u, self._cmd.mode: int(mode)}
+        if self._cmd.v_ref is not None:
+            values[self._cmd.v_ref] = v_ref
+        self._cmd_counter += 1
+        return self.codec.frame(self._cmd.message, values, self._cmd_counter - 1, self._abs_time(t))
+
+    def stack_state(self) -> StackState:
+        if self.t0_us is None:
+            return StackState.INIT
+        if self.commands and self.commands[-1].mode != CommandMode.TRACKING:
+            return StackState.DEGRADED
+        return StackState.RUNNING
+
+    def _status_frame(self, t: float) -> can.Message:
+        assert self._status is not None
+        st = self._status
+        values = {
+            st.state: int(self.stack_state()),
+            st.estimator_mode: int(EstimatorMode.DEAD_RECKONING),
+            st.faults: 0,
+            st.s_est: max(self.dead_reckoning.position_at(t), 0.0),
+        }
+        self._status_counter += 1
+        return self.codec.frame(st.message, values, self._status_counter - 1, self._abs_time(t))

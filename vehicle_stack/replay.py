@@ -1,0 +1,153 @@
+"""Log-driven runs of the whole stack, and their metrics (the ``replay`` JSON keys)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from vehicle_stack.can.codec import Codec
+from vehicle_stack.can.profile import load_profile
+from vehicle_stack.config import Config
+from vehicle_stack.errors import InputError
+from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.logs import log_stem, read_log, write_log
+from vehicle_stack.pipeline import Pipeline
+from vehicle_stack.planning.reference import Plan, References
+from vehicle_stack.planning.route import Route
+from vehicle_stack.vehicle import traction_energy_kwh
+
+
+def manifest_path(log: Path) -> Path:
+    stem = log_stem(log)
+    return stem.with_name(stem.name + ".manifest.json")
+
+
+def read_manifest(log: Path) -> dict[str, Any]:
+    """The manifest beside a simulated or bundled log ({} when there is none)."""
+    path = manifest_path(log)
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: unreadable manifest: {exc}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: manifest must be a JSON object")
+    return data
+
+
+@dataclass(frozen=True)
+class ReplayInputs:
+    log: Path
+    profile: str
+    grade_map: GradeMap | None
+    route: Route | None
+    plan: Plan | None
+
+
+def resolve_inputs(
+    log: Path,
+    config: Config,
+    profile: str | None = None,
+    map_path: Path | None = None,
+    route_path: Path | None = None,
+    plan_path: Path | None = None,
+) -> ReplayInputs:
+    """Explicit options first, then the log's manifest, then nothing."""
+    manifest = read_manifest(log)
+    base = manifest_path(log).parent
+
+    def from_manifest(key: str) -> Path | None:
+        value = manifest.get(key)
+        return base / value if isinstance(value, str) else None
+
+    map_path = map_path or from_manifest("map")
+    route_path = route_path or from_manifest("route")
+    plan_path = plan_path or from_manifest("plan")
+    return ReplayInputs(
+        log=log,
+        profile=profile or str(manifest.get("profile", config.profile)),
+        grade_map=GradeMap.load_csv(map_path) if map_path else None,
+        route=Route.load_csv(route_path) if route_path else None,
+        plan=Plan.load_csv(plan_path) if plan_path else None,
+    )
+
+
+def commands_digest(frames: list[can.Message], t0_us: int, command_id: int | None) -> str:
+    """sha256 over the command frames: time since the first input frame (us), id, data."""
+    h = hashlib.sha256()
+    for f in frames:
+        if f.arbitration_id == command_id:
+            rel = round(f.timestamp * 1e6) - t0_us
+            h.update(f"{rel} {f.arbitration_id:X} {bytes(f.data).hex()}\n".encode())
+    return h.hexdigest()
+
+
+def _percentile_us(ns: list[int], q: float) -> float:
+    return float(np.percentile(np.asarray(ns) / 1e3, q)) if ns else 0.0
+
+
+def run_replay(
+    inputs: ReplayInputs,
+    config: Config,
+    out_log: Path | None = None,
+    skip_bad: bool = False,
+) -> dict[str, Any]:
+    """Feed the log through the pipeline as fast as possible; return the replay JSON."""
+    codec = Codec(load_profile(inputs.profile))
+    refs = None
+    if inputs.route is not None:
+        refs = References(inputs.route, inputs.grade_map, inputs.plan)
+    pipeline = Pipeline(config, codec, refs)
+    sent: list[can.Message] = []
+    first = last = None
+    wall0 = time.perf_counter()
+    for frame in read_log(inputs.log, skip_bad=skip_bad):
+        if first is None:
+            first = frame.timestamp
+        last = frame.timestamp
+        sent.extend(pipeline.process(frame))
+    wall = time.perf_counter() - wall0
+    if out_log is not None:
+        write_log(out_log, sent)
+    duration = float(last - first) if first is not None and last is not None else 0.0
+    cmd_id = (
+        codec.messages[codec.profile.command.message].frame_id if codec.profile.command else None
+    )
+    commands = pipeline.commands
+    ts = config.mpc.ts_s
+    energy = traction_energy_kwh([c.force_n for c in commands], [c.v_mps for c in commands], ts)
+    modes = Counter(c.mode.name for c in commands)
+    result: dict[str, Any] = {
+        "log": str(inputs.log),
+        "profile": inputs.profile,
+        "frames": pipeline.frames,
+        "frames_used": pipeline.used,
+        "frames_rejected": dict(sorted(pipeline.rejected.items())),
+        "duration_s": duration,
+        "wall_s": wall,
+        "realtime_factor": duration / wall if wall > 0 else 0.0,
+        "dead_reckoning": pipeline.dr_errors.summary(),
+        "control": {
+            "commands": len(commands),
+            "solve_us_p50": _percentile_us(pipeline.solve_ns, 50),
+            "solve_us_p99": _percentile_us(pipeline.solve_ns, 99),
+            "solver_failures": pipeline.solver_failures,
+            "energy_kwh": energy,
+            "modes": dict(sorted(modes.items())),
+        },
+        "commands_sha256": commands_digest(sent, pipeline.t0_us or 0, cmd_id),
+        "counter_gaps": dict(sorted(pipeline.rx.counter_gaps.items())),
+        "timestamp_gaps": pipeline.gaps,
+    }
+    if out_log is not None:
+        result["out_log"] = str(out_log)
+    return result

@@ -1,0 +1,77 @@
+"""``vehicle-stack simulate``: a scenario to a CAN log with its manifest, map and route."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from vehicle_stack import __version__
+from vehicle_stack.can.codec import Codec
+from vehicle_stack.can.profile import load_profile
+from vehicle_stack.logs import log_stem, write_log
+from vehicle_stack.sim.run import Truth, drive, sensor_frames
+from vehicle_stack.sim.scenarios import Scenario, build_scenario
+
+
+def _sidecar(out: Path, kind: str) -> Path:
+    stem = log_stem(out)
+    return stem.with_name(f"{stem.name}.{kind}")
+
+
+def simulate_to_log(scenario_name: str, seed: int, out: Path) -> dict[str, Any]:
+    """Drive the scenario, write the log (format from the extension) and its side files."""
+    scenario = build_scenario(scenario_name, seed)
+    truth = drive(scenario)
+    frames = sensor_frames(scenario, truth, Codec(load_profile("vehicle_stack")))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    n = write_log(out, frames)
+    files = write_side_files(scenario, out)
+    manifest = {
+        "scenario": scenario.name,
+        "seed": seed,
+        "profile": "vehicle_stack",
+        "log": out.name,
+        **files,
+        "frames": n,
+        "duration_s": float(frames[-1].timestamp - frames[0].timestamp),
+        "distance_m": float(truth.s[-1] - truth.s[0]),
+        "start_time": scenario.start_time,
+        "notes": scenario.notes,
+        "sensors": _jsonable(scenario.sensors.__dict__),
+        "vehicle_stack_version": __version__,
+    }
+    manifest_file = _sidecar(out, "manifest.json")
+    manifest_file.write_text(json.dumps(manifest, indent=2) + "\n")
+    return {
+        "frames": n,
+        "duration_s": manifest["duration_s"],
+        "distance_m": manifest["distance_m"],
+        "out": str(out),
+        "manifest": str(manifest_file),
+        "scenario": scenario.name,
+        "seed": seed,
+    }
+
+
+def write_side_files(scenario: Scenario, out: Path) -> dict[str, str]:
+    """The prior map (what the stack gets), the true road, and the route beside the log."""
+    files: dict[str, str] = {}
+    prior = _sidecar(out, "map.csv")
+    scenario.prior_map.save_csv(prior)
+    files["map"] = prior.name
+    truth_map = _sidecar(out, "truth_map.csv")
+    scenario.road.save_csv(truth_map)
+    files["truth_map"] = truth_map.name
+    if scenario.route is not None:
+        route = _sidecar(out, "route.csv")
+        scenario.route.save_csv(route)
+        files["route"] = route.name
+    return files
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+
+__all__ = ["Truth", "simulate_to_log"]

@@ -1,0 +1,126 @@
+"""Run a scenario: plant + driver in time, then sensors, then frames on the stack's bus."""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+
+import can
+import numpy as np
+import numpy.typing as npt
+
+from vehicle_stack.can.codec import Codec
+from vehicle_stack.sim.driver import CycleDriver, RouteDriver
+from vehicle_stack.sim.plant import plant_step
+from vehicle_stack.sim.scenarios import Scenario
+from vehicle_stack.sim.sensors import accelerometer, wheel_speeds
+
+Array = npt.NDArray[np.float64]
+
+PLANT_DT = 0.01  # s: plant and IMU sample period
+DRIVER_DT = 0.1  # s: the driver updates its force at 10 Hz
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The true trajectory at the plant rate (time relative to the start)."""
+
+    t: Array
+    s: Array
+    v: Array
+    a: Array
+    grade: Array
+    u: Array
+
+
+def drive(scenario: Scenario) -> Truth:
+    """Integrate the plant with the scenario's driver until it finishes."""
+    p = scenario.vehicle
+    driver: RouteDriver | CycleDriver
+    if scenario.route is not None:
+        driver = RouteDriver(scenario.route, scenario.dwell_s, p)
+    elif scenario.cycle is not None:
+        c = scenario.cycle
+        driver = CycleDriver(c.t_s, c.v_mps, c.a_mps2, p)
+    else:
+        raise ValueError(f"scenario {scenario.name} has neither a route nor a cycle")
+    road_s = scenario.road.s_m.tolist()
+    road_g = scenario.road.grade.tolist()
+
+    def grade_at(s: float) -> float:
+        i = bisect.bisect_right(road_s, s)
+        if i <= 0:
+            return road_g[0]
+        if i >= len(road_s):
+            return road_g[-1]
+        w = (s - road_s[i - 1]) / (road_s[i] - road_s[i - 1])
+        return road_g[i - 1] + w * (road_g[i] - road_g[i - 1])
+
+    n_max = int(scenario.max_duration_s / PLANT_DT)
+    per_driver = round(DRIVER_DT / PLANT_DT)
+    ts, ss, vs, acc, gs, us = [], [], [], [], [], []
+    s, v, u, t = float(scenario.road.s_min), 0.0, 0.0, 0.0
+    linger = None
+    for k in range(n_max):
+        t = k * PLANT_DT
+        g = grade_at(s)
+        if k % per_driver == 0:
+            u = driver.force(t, s, v, g)
+            if driver.finished and linger is None:
+                linger = k + round(2.0 / PLANT_DT)  # keep 2 s of standstill at the end
+        s, v, a = plant_step(p, s, v, u, g, PLANT_DT)
+        ts.append(t)
+        ss.append(s)
+        vs.append(v)
+        acc.append(a)
+        gs.append(g)
+        us.append(u)
+        if linger is not None and k >= linger:
+            break
+    return Truth(*(np.asarray(x, dtype=float) for x in (ts, ss, vs, acc, gs, us)))
+
+
+def _stamps(
+    t: Array, offset: float, jitter: float, rng: np.random.Generator, start: float
+) -> Array:
+    """Absolute frame timestamps, rounded to whole microseconds as a logger would."""
+    stamps = t + offset
+    if jitter > 0.0:
+        stamps = stamps + np.clip(rng.normal(0.0, jitter, size=t.size), -3 * jitter, 3 * jitter)
+    return np.round((start + stamps) * 1e6) / 1e6
+
+
+def sensor_frames(scenario: Scenario, truth: Truth, codec: Codec) -> list[can.Message]:
+    """Frames of the stack's bus for a driven trajectory, in timestamp order."""
+    rng = np.random.default_rng([scenario.seed, 0x5E45])
+    m = scenario.sensors
+    n = truth.t.size
+    frames: list[tuple[float, int, can.Message]] = []
+
+    imu_every = max(1, round(1.0 / (m.imu_rate_hz * PLANT_DT)))
+    idx = np.arange(0, n, imu_every)
+    a_sensor = accelerometer(m, truth.t[idx], truth.a[idx], truth.grade[idx], rng)
+    stamps = _stamps(truth.t[idx], 0.001, m.timestamp_jitter_s, rng, scenario.start_time)
+    for k, (ts, a) in enumerate(zip(stamps, a_sensor, strict=True)):
+        vals = {"ACCEL_LONG": a, "ACCEL_VERT": 9.81}
+        frames.append((ts, 1, codec.frame("VS_IMU", vals, k, ts)))
+
+    wheel_every = max(1, round(1.0 / (m.wheel_rate_hz * PLANT_DT)))
+    idx = np.arange(0, n, wheel_every)
+    w = wheel_speeds(m, truth.v[idx], rng)
+    stamps = _stamps(truth.t[idx], 0.003, m.timestamp_jitter_s, rng, scenario.start_time)
+    names = ("WHEEL_SPEED_FL", "WHEEL_SPEED_FR", "WHEEL_SPEED_RL", "WHEEL_SPEED_RR")
+    for k, ts in enumerate(stamps):
+        vals = dict(zip(names, w[k], strict=True))
+        frames.append((ts, 0, codec.frame("VS_WHEEL_SPEEDS", vals, k, ts)))
+
+    ref_every = max(1, round(1.0 / (m.ref_rate_hz * PLANT_DT)))
+    idx = np.arange(0, n, ref_every)
+    stamps = _stamps(truth.t[idx], 0.005, m.timestamp_jitter_s, rng, scenario.start_time)
+    for k, (ts, i) in enumerate(zip(stamps, idx, strict=True)):
+        vals = {"REF_DISTANCE": truth.s[i], "REF_SPEED": truth.v[i], "REF_VALID": 1}
+        frames.append((ts, 2, codec.frame("VS_REF_POSITION", vals, k, ts)))
+
+    frames.sort(key=lambda f: (f[0], f[1]))
+    out = [f[2] for f in frames]
+    return out
