@@ -17,8 +17,7 @@ from typing import Any
 
 from vehicle_stack.config import load_config
 from vehicle_stack.errors import InputError
-
-log = logging.getLogger("vehicle_stack")
+from vehicle_stack.logs import read_log
 
 BUNDLED_DRIVE = Path(__file__).resolve().parent / "data" / "replay" / "hilly-drive.blf"
 
@@ -32,6 +31,7 @@ def _cmd_simulate(args: argparse.Namespace) -> dict[str, Any]:
 def _replay_json(args: argparse.Namespace, log_path: Path) -> dict[str, Any]:
     from vehicle_stack.replay import resolve_inputs, run_replay
 
+    read_log(log_path)  # a missing or empty log is reported before anything else
     config = load_config(Path(args.config) if args.config else None)
     inputs = resolve_inputs(
         log_path,
@@ -41,10 +41,6 @@ def _replay_json(args: argparse.Namespace, log_path: Path) -> dict[str, Any]:
         route_path=Path(args.route) if args.route else None,
         plan_path=Path(args.plan) if args.plan else None,
     )
-    if inputs.route is None:
-        log.warning(
-            "%s: no route (--route or manifest): the controller sends no commands", log_path
-        )
     return run_replay(
         inputs,
         config,
@@ -170,7 +166,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.INFO,
+        level=logging.DEBUG if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )

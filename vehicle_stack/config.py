@@ -5,14 +5,42 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vehicle_stack.estimation.ekf import EkfNoise
 from vehicle_stack.tomlconf import from_dict, read_toml
 from vehicle_stack.vehicle import VehicleParams
 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
+    kind: str = "ekf"  # "ekf" (needs a grade map) or "dead_reckoning"
     s0_m: float = 0.0  # known position at the start (the paper's GPS-lost point)
-    stale_after_s: float = 0.2  # wheel speeds older than this: inputs are stale
+    stale_after_s: float = 0.2  # an input older than this is stale
+    max_predict_s: float = 1.0  # a gap longer than this is not integrated across
+    lowpass_cutoff_hz: float = 0.5  # accelerometer and wheel-speed low-pass (theta_m)
+    theta_every: int = 5  # theta_m update every n-th wheel-speed sample
+    estimate_bias: bool = False  # bias as a state; False: the paper's calibrated b0 + b1 t
+    estimate_scale: bool = False  # wheel-speed scale error as a state
+    bias_calibration: tuple[float, float] = (0.0, 0.0)  # b0 (m/s^2), b1 (m/s^3)
+    no_imu_accel_std_mps2: float = 1.0  # process noise while the IMU is stale
+    # Sensor white noise: learned online from the signals (estimation/noise.py), from these
+    # starting values, never below the floors (about the DBC quantization).
+    initial_accel_std_mps2: float = 0.05
+    initial_wheel_std_mps: float = 0.05
+    accel_std_floor_mps2: float = 0.002
+    wheel_std_floor_mps: float = 0.005
+    moving_mps: float = 1.0  # wheel noise is learned only above this speed
+    gate_recovery: int = 10  # speed gated out this many times in a row: accept it anyway
+    theta_window: int = 300  # theta_m updates over which its noise is matched
+    noise: EkfNoise = field(default_factory=EkfNoise)
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("ekf", "dead_reckoning"):
+            raise ValueError(f"kind {self.kind!r} is not 'ekf' or 'dead_reckoning'")
+        if self.theta_every < 1 or self.gate_recovery < 1 or self.theta_window < 1:
+            raise ValueError("theta_every, gate_recovery and theta_window must be >= 1")
+        _positive(self, "stale_after_s", "max_predict_s", "lowpass_cutoff_hz")
+        _non_negative(self, "initial_accel_std_mps2", "initial_wheel_std_mps", "moving_mps")
+        _positive(self, "accel_std_floor_mps2", "wheel_std_floor_mps")
 
 
 @dataclass(frozen=True)
@@ -26,6 +54,12 @@ class MpcConfig:
     slack_weight: float = 100.0  # soft speed bounds (larger slows OSQP down for no gain)
     min_preview_speed_mps: float = 1.0  # preview s_k = s + k Ts max(v, this) at standstill
 
+    def __post_init__(self) -> None:
+        if not 1 <= self.horizon <= 200:
+            raise ValueError("horizon must be in 1..200")
+        _positive(self, "ts_s", "terminal_weight", "slack_weight")
+        _non_negative(self, "gamma", "min_preview_speed_mps")
+
 
 @dataclass(frozen=True)
 class SafetyConfig:
@@ -33,6 +67,13 @@ class SafetyConfig:
     stale_periods: int = 2  # control periods without fresh input before the safe command
     coast_s: float = 1.0  # zero traction this long, then the gentle brake
     safe_brake_n: float = -800.0
+
+    def __post_init__(self) -> None:
+        _positive(self, "rate_limit_n_per_s", "coast_s")
+        if self.stale_periods < 1:
+            raise ValueError("stale_periods must be >= 1")
+        if not self.safe_brake_n <= 0.0:
+            raise ValueError("safe_brake_n must be <= 0 (a brake)")
 
 
 @dataclass(frozen=True)
@@ -44,6 +85,21 @@ class Config:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     vehicle_id: str = "sim"
     status_period_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        _positive(self, "status_period_s")
+
+
+def _positive(obj: object, *names: str) -> None:
+    for name in names:
+        if not getattr(obj, name) > 0.0:  # also rejects NaN
+            raise ValueError(f"{name} must be > 0")
+
+
+def _non_negative(obj: object, *names: str) -> None:
+    for name in names:
+        if not getattr(obj, name) >= 0.0:
+            raise ValueError(f"{name} must be >= 0")
 
 
 def load_config(path: Path | None) -> Config:

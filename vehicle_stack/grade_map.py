@@ -92,14 +92,15 @@ class GradeMap:
         if bad.size:
             i = int(bad[0]) + 1
             raise InputError(
-                f"grade map: s_m must be strictly increasing, s_m[{i}]={s[i]!r} <= "
-                f"s_m[{i - 1}]={s[i - 1]!r}"
+                f"grade map: s_m must be strictly increasing, s_m[{i}]={float(s[i])} <= "
+                f"s_m[{i - 1}]={float(s[i - 1])}"
             )
         bad = np.flatnonzero(np.abs(p) >= 1.0)
         if bad.size:
             i = int(bad[0])
             raise InputError(
-                f"grade map: |grade| must be < 1 (grade = sin of the slope), grade[{i}]={p[i]!r}"
+                "grade map: |grade| must be < 1 (grade = sin of the slope), "
+                f"grade[{i}]={float(p[i])}"
             )
         dgrade = np.diff(p) / ds
         for name, arr in (*arrays.items(), ("_dgrade", dgrade)):
@@ -299,7 +300,7 @@ class GradeMap:
             i = int(bad[0]) + 1
             raise InputError(
                 f"{path}:{table.lines[i]}: s_m must be strictly increasing "
-                f"({s[i]!r} after {s[i - 1]!r})"
+                f"({float(s[i])} after {float(s[i - 1])})"
             )
         if table.has("grade"):
             p = table.column("grade", allow_blank=False)

@@ -39,9 +39,11 @@ def write_log(path: Path, frames: Iterable[can.Message]) -> int:
     try:
         with can.Logger(str(path)) as writer:
             for frame in frames:
+                if type(frame.timestamp) is not float:  # numpy scalars: CSV writes their repr
+                    frame.timestamp = float(frame.timestamp)
                 writer.on_message_received(frame)
                 n += 1
-    except ImportError as exc:
+    except (ImportError, NotImplementedError) as exc:
         raise InputError(f"{path}: format needs an optional dependency: {exc}") from None
     except OSError as exc:
         raise InputError(f"{path}: cannot write: {exc.strerror or exc}") from None
@@ -49,21 +51,25 @@ def write_log(path: Path, frames: Iterable[can.Message]) -> int:
 
 
 def read_log(path: Path, skip_bad: bool = False) -> Iterator[can.Message]:
-    """Frames of a log in file order.
+    """Frames of a log in file order; the file is checked before this returns.
 
     A record the reader cannot parse is an InputError naming the file and the record
     number, unless ``skip_bad``: then the reader's own parse errors end the file there
     (python-can readers cannot resume mid-stream) and the count of good frames stands.
     """
     _check_suffix(path)
-    if not path.exists():
+    if not path.is_file():
         raise InputError(f"{path}: no such file")
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty log")
+    return _frames(path, skip_bad)
+
+
+def _frames(path: Path, skip_bad: bool) -> Iterator[can.Message]:
     n = 0
     try:
         reader = can.LogReader(str(path))
-    except ImportError as exc:
+    except (ImportError, NotImplementedError) as exc:
         raise InputError(f"{path}: format needs an optional dependency: {exc}") from None
     except Exception as exc:  # the readers raise what their parsers raise
         raise InputError(f"{path}: cannot open log: {exc}") from None

@@ -20,11 +20,11 @@ from vehicle_stack.can.rx_checks import RxChecks
 from vehicle_stack.config import Config
 from vehicle_stack.control.mpc import TrackingMpc
 from vehicle_stack.control.safety import SafetyGate
-from vehicle_stack.estimation.dead_reckoning import DeadReckoning
+from vehicle_stack.estimation.estimator import Estimator
+from vehicle_stack.grade_map import GradeMap
 from vehicle_stack.messages import (
     Acceleration,
     CommandMode,
-    EstimatorMode,
     ForceCommand,
     ReferencePosition,
     StackState,
@@ -33,7 +33,8 @@ from vehicle_stack.messages import (
 from vehicle_stack.planning.reference import References
 
 LATE_WINDOW_S = 0.05  # frames older than the clock by more than this are rejected
-MAX_GAP_S = 1.0  # a timestamp jump past this is a gap: nothing is integrated across it
+MAX_GAP_S = 1.0  # a timestamp jump past this is counted as a gap
+MAX_TIMESTAMP = 1e11  # s: beyond the year 5000 a timestamp is garbage
 
 
 @dataclass
@@ -41,19 +42,27 @@ class PositionErrors:
     """Errors of an estimator against the reference unit, sampled at its frames."""
 
     errors: list[float] = field(default_factory=list)
+    within_2sigma: int = 0
+    with_sigma: int = 0
 
-    def add(self, e: float) -> None:
+    def add(self, e: float, var: float = math.nan) -> None:
         self.errors.append(e)
+        if math.isfinite(var):
+            self.with_sigma += 1
+            self.within_2sigma += abs(e) <= 2.0 * math.sqrt(max(var, 0.0))
 
     def summary(self) -> dict[str, float]:
         if not self.errors:
             return {}
         sq = sum(e * e for e in self.errors) / len(self.errors)
-        return {
+        out = {
             "rmse_m": math.sqrt(sq),
             "final_error_m": abs(self.errors[-1]),
             "max_error_m": max(abs(e) for e in self.errors),
         }
+        if self.with_sigma:
+            out["within_2sigma"] = self.within_2sigma / self.with_sigma
+        return out
 
 
 class Pipeline:
@@ -61,6 +70,7 @@ class Pipeline:
         self,
         config: Config,
         codec: Codec,
+        grade_map: GradeMap | None,
         references: References | None,
         publish: Callable[[str, object], None] | None = None,
     ) -> None:
@@ -69,7 +79,12 @@ class Pipeline:
         self.references = references
         self.publish = publish
         self.rx = RxChecks()
-        self.dead_reckoning = DeadReckoning(s_m=config.estimator.s0_m)
+        self.estimator = Estimator(
+            config.estimator,
+            grade_map,
+            imu_rate_hz=codec.rate_hz(codec.profile.acceleration.message, 100.0),
+            wheel_rate_hz=codec.rate_hz(codec.profile.wheel_speeds.message, 50.0),
+        )
         mpc = config.mpc
         self.mpc = TrackingMpc(
             config.vehicle, mpc.horizon, mpc.ts_s, mpc.gamma, mpc.terminal_weight, mpc.slack_weight
@@ -80,7 +95,6 @@ class Pipeline:
         self.next_control: float | None = None
         self.next_status: float | None = None
         self.last_wheel_t = -math.inf
-        self.a_sensor: float | None = None
         self.frames = 0
         self.used = 0
         self.rejected: Counter[str] = Counter()
@@ -89,6 +103,7 @@ class Pipeline:
         self.solve_ns: list[int] = []
         self.solver_failures = 0
         self.dr_errors = PositionErrors()
+        self.ekf_errors = PositionErrors()
         self._cmd_counter = 0
         self._status_counter = 0
         self._cmd = codec.profile.command
@@ -111,7 +126,7 @@ class Pipeline:
         """Handle one received frame; returns the frames to send (commands, status)."""
         self.frames += 1
         ts = frame.timestamp
-        if not isinstance(ts, float | int) or not math.isfinite(ts):
+        if not isinstance(ts, float | int) or not math.isfinite(ts) or abs(ts) > MAX_TIMESTAMP:
             self.rejected["bad_timestamp"] += 1
             return []
         t = self._time(float(ts))
@@ -133,9 +148,10 @@ class Pipeline:
         self.rx.received(rx, t)
         for m in measurements:
             if isinstance(m, WheelSpeeds):
-                self._on_wheel_speeds(m)
+                self.estimator.on_wheel_speed(m.t, m.v_m)
+                self.last_wheel_t = max(self.last_wheel_t, m.t)
             elif isinstance(m, Acceleration):
-                self.a_sensor = m.a_sensor
+                self.estimator.on_accel(m.t, m.a_sensor)
             elif isinstance(m, ReferencePosition):
                 self._on_reference(m)
         return self._tick(self.clock)
@@ -150,16 +166,15 @@ class Pipeline:
         self.clock = t
         return self._tick(t)
 
-    def _on_wheel_speeds(self, m: WheelSpeeds) -> None:
-        dr = self.dead_reckoning
-        if dr.t is not None and m.t - dr.t > MAX_GAP_S:
-            dr.t = None  # do not integrate across a gap in the wheel speeds
-        dr.update(m.t, m.v_m)
-        self.last_wheel_t = max(self.last_wheel_t, m.t)
-
     def _on_reference(self, m: ReferencePosition) -> None:
-        if m.valid and self.dead_reckoning.t is not None:
-            self.dr_errors.add(self.dead_reckoning.position_at(m.t) - m.s_m)
+        """Evaluation only: the reference never reaches the estimator."""
+        est = self.estimator
+        if not m.valid or est.dead_reckoning.t is None:
+            return
+        self.dr_errors.add(est.dead_reckoning.position_at(m.t) - m.s_m)
+        if est.ekf is not None:
+            e = est.estimate(m.t)
+            self.ekf_errors.add(e.s_m - m.s_m, e.p_ss)
 
     # -- control -------------------------------------------------------------------------
     def _tick(self, t: float) -> list[can.Message]:
@@ -185,8 +200,8 @@ class Pipeline:
     def _control(self, t: float) -> can.Message:
         assert self.references is not None and self._cmd is not None
         cfg = self.config.mpc
-        s = self.dead_reckoning.position_at(t)
-        v = self.dead_reckoning.v_mps
+        est = self.estimator.estimate(t)
+        s, v = est.s_m, est.v_mps
         preview = self.references.preview(s, v, cfg.horizon, cfg.ts_s, cfg.min_preview_speed_mps)
         start = time.perf_counter_ns()
         result = self.mpc.solve(v, preview.v_ref, preview.grade, preview.v_min, preview.v_max)
@@ -218,9 +233,9 @@ class Pipeline:
         st = self._status
         values = {
             st.state: int(self.stack_state()),
-            st.estimator_mode: int(EstimatorMode.DEAD_RECKONING),
+            st.estimator_mode: int(self.estimator.mode(t)),
             st.faults: 0,
-            st.s_est: max(self.dead_reckoning.position_at(t), 0.0),
+            st.s_est: max(self.estimator.estimate(t).s_m, 0.0),
         }
         self._status_counter += 1
         return self.codec.frame(st.message, values, self._status_counter - 1, self._abs_time(t))

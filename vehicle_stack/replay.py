@@ -51,6 +51,7 @@ class ReplayInputs:
     grade_map: GradeMap | None
     route: Route | None
     plan: Plan | None
+    files: dict[str, str | None]  # where map, route and plan came from (None: not given)
 
 
 def resolve_inputs(
@@ -78,6 +79,11 @@ def resolve_inputs(
         grade_map=GradeMap.load_csv(map_path) if map_path else None,
         route=Route.load_csv(route_path) if route_path else None,
         plan=Plan.load_csv(plan_path) if plan_path else None,
+        files={
+            "map": str(map_path) if map_path else None,
+            "route": str(route_path) if route_path else None,
+            "plan": str(plan_path) if plan_path else None,
+        },
     )
 
 
@@ -106,7 +112,7 @@ def run_replay(
     refs = None
     if inputs.route is not None:
         refs = References(inputs.route, inputs.grade_map, inputs.plan)
-    pipeline = Pipeline(config, codec, refs)
+    pipeline = Pipeline(config, codec, inputs.grade_map, refs)
     sent: list[can.Message] = []
     first = last = None
     wall0 = time.perf_counter()
@@ -129,12 +135,14 @@ def run_replay(
     result: dict[str, Any] = {
         "log": str(inputs.log),
         "profile": inputs.profile,
+        "inputs": inputs.files,
         "frames": pipeline.frames,
         "frames_used": pipeline.used,
         "frames_rejected": dict(sorted(pipeline.rejected.items())),
         "duration_s": duration,
         "wall_s": wall,
         "realtime_factor": duration / wall if wall > 0 else 0.0,
+        "ekf": pipeline.ekf_errors.summary(),
         "dead_reckoning": pipeline.dr_errors.summary(),
         "control": {
             "commands": len(commands),

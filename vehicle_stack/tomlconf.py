@@ -57,10 +57,15 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
             raise InputError(f"{where}: expected a table, got {type(value).__name__}")
         return {k: _convert(v, val_tp, f"{where}.{k}") for k, v in value.items()}
     if origin in (list, tuple):
-        (item_tp, *_rest) = typing.get_args(tp)
+        args = typing.get_args(tp)
         if not isinstance(value, list):
             raise InputError(f"{where}: expected an array, got {type(value).__name__}")
-        items = [_convert(v, item_tp, f"{where}[{i}]") for i, v in enumerate(value)]
+        fixed = origin is tuple and not (len(args) == 2 and args[1] is Ellipsis)
+        if fixed and len(value) != len(args):
+            raise InputError(f"{where}: expected {len(args)} values, got {len(value)}")
+        types_ = args if fixed else (args[0],) * len(value)
+        pairs = enumerate(zip(value, types_, strict=True))
+        items = [_convert(v, t, f"{where}[{i}]") for i, (v, t) in pairs]
         return tuple(items) if origin is tuple else items
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
@@ -96,4 +101,7 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str) -> T:
             kwargs[name] = _convert(data[name], hints[name], f"{where}.{name}" if where else name)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise InputError(f"{where}: missing key {name!r}")
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except (ValueError, InputError) as exc:
+        raise InputError(f"{where}: {exc}") from None

@@ -34,6 +34,15 @@ class VehicleParams:
     u_min_n: float = -3000.0
     u_max_n: float = 3000.0
 
+    def __post_init__(self) -> None:
+        for name in ("mass_kg", "frontal_area_m2", "air_density", "g"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be > 0")
+        if not (self.drag_coefficient >= 0.0 and self.rolling_coefficient >= 0.0):
+            raise ValueError("drag and rolling coefficients must be >= 0")
+        if not self.u_min_n <= 0.0 <= self.u_max_n:
+            raise ValueError("need u_min_n <= 0 <= u_max_n")
+
     @property
     def drag_factor(self) -> float:
         """k in F_airdrag = k v^2, N s^2/m^2."""

@@ -84,6 +84,32 @@ class Codec:
         self._ws = profile.wheel_speeds
         self._acc = profile.acceleration
         self._ref = profile.reference
+        self._check_signals()
+
+    def _check_signals(self) -> None:
+        """Every signal the profile names exists in its message: a misspelt command
+        signal must not silently send 0 N."""
+        p = self.profile
+        named: list[tuple[str, tuple[str | None, ...]]] = [
+            (
+                p.wheel_speeds.message,
+                (p.wheel_speeds.fl, p.wheel_speeds.fr, p.wheel_speeds.rl, p.wheel_speeds.rr),
+            ),
+            (p.acceleration.message, (p.acceleration.signal,)),
+        ]
+        if p.reference is not None:
+            named.append(
+                (p.reference.message, (p.reference.distance, p.reference.speed, p.reference.valid))
+            )
+        if p.command is not None:
+            named.append((p.command.message, (p.command.force, p.command.mode, p.command.v_ref)))
+        if p.status is not None:
+            st = p.status
+            named.append((st.message, (st.state, st.estimator_mode, st.faults, st.s_est)))
+        for name, signals in named:
+            msg = self._message(name)
+            for sig in signals:
+                self._signal_check(msg, sig)
 
     def _message(self, name: str) -> cantools.database.can.Message:
         try:
@@ -131,6 +157,13 @@ class Codec:
             period_s=period,
             timeout_s=period * checks.timeout_periods if period else None,
         )
+
+    def rate_hz(self, name: str, default: float) -> float:
+        """Expected rate of a received message (profile, else the DBC's cycle time)."""
+        for rx in self.rx.values():
+            if rx.name == name and rx.period_s:
+                return 1.0 / rx.period_s
+        return default
 
     def lookup(self, frame: can.Message) -> RxMessage:
         """The profile's message for this frame, after the frame-level checks."""
@@ -220,7 +253,7 @@ class Codec:
     def frame(self, name: str, values: dict[str, float], counter: int, t: float) -> can.Message:
         msg = self._message(name)
         return can.Message(
-            timestamp=t,
+            timestamp=float(t),
             arbitration_id=msg.frame_id,
             is_extended_id=msg.is_extended_frame,
             data=self.encode(name, values, counter),

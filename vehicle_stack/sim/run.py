@@ -23,7 +23,9 @@ DRIVER_DT = 0.1  # s: the driver updates its force at 10 Hz
 
 @dataclass(frozen=True)
 class Truth:
-    """The true trajectory at the plant rate (time relative to the start)."""
+    """The true trajectory at the plant rate (time relative to the start): s, v at t, and
+    a, grade, u over the step (t - dt, t] that led there, as an IMU reports its mean
+    acceleration over the sample period just ended."""
 
     t: Array
     s: Array
@@ -69,7 +71,7 @@ def drive(scenario: Scenario) -> Truth:
             if driver.finished and linger is None:
                 linger = k + round(2.0 / PLANT_DT)  # keep 2 s of standstill at the end
         s, v, a = plant_step(p, s, v, u, g, PLANT_DT)
-        ts.append(t)
+        ts.append(t + PLANT_DT)  # the state after the step; a is the mean over that step
         ss.append(s)
         vs.append(v)
         acc.append(a)

@@ -102,19 +102,32 @@ def survey_map(
     return GradeMap.from_altitude(s, z, spacing_m=5.0, smoothing_m=100.0)
 
 
+PAPER_SIM_LENGTH_M = 3000.0
+PAPER_SIM_SCALE_STD = 0.0005  # per-run wheel-speed scale error: velocity integration drifts
+PAPER_SIM_GRADE = np.polynomial.Chebyshev([0, 0, 0, 0, 0, 0, 0, 0.05])  # 0.05 T7: |p| <= 5 %
+
+
+def paper_sim_road(length_m: float = PAPER_SIM_LENGTH_M) -> GradeMap:
+    """The paper's polynomial road: grade p(s) = 0.05 T7(2 s / L - 1), a rolling road of
+    four hills, and its altitude, the integral of p (exact polynomials, 1 m grid)."""
+    s = np.arange(0.0, length_m + 0.5, 1.0)
+    x = 2.0 * s / length_m - 1.0
+    altitude = PAPER_SIM_GRADE.integ(lbnd=-1.0)(x) * (length_m / 2.0)
+    return GradeMap(s, altitude, PAPER_SIM_GRADE(x))
+
+
 def _paper_sim(seed: int) -> Scenario:
-    length = 3000.0
-    s = np.arange(0.0, length + 0.5, 1.0)
-    x = 2.0 * s / length - 1.0  # grade p(s) = 0.05 T3(x): three hills, |p| <= 5 %
-    # altitude: integral of 0.05 (4x^3 - 3x) ds, ds = L/2 dx
-    z = 0.05 * (length / 2.0) * (x**4 - 1.5 * x**2 + 0.5)
-    road = GradeMap.from_altitude(s, z, spacing_m=1.0, smoothing_m=0.0)
+    rng = np.random.default_rng(seed)
+    road = paper_sim_road()
+    s = road.s_m
     v = np.full_like(s, 15.0)
     v[(s > 1200.0) & (s < 1800.0)] = 10.0
     v[-1] = 0.0
     route = Route.from_limits(s[::10], v[::10])
+    scale = float(rng.normal(0.0, PAPER_SIM_SCALE_STD))
     sensors = SensorModel(
-        wheel_noise_std_mps=1.0,
+        wheel_noise_std_mps=0.1,
+        tire_radius_error=(scale, scale, scale, scale),
         accel_noise_std_mps2=0.05,
         timestamp_jitter_s=0.0,
     )
@@ -126,7 +139,7 @@ def _paper_sim(seed: int) -> Scenario:
         sensors,
         route=route,
         dwell_s=np.zeros(0),
-        notes="polynomial altitude (grade 0.05*T3), exact map, white noise on wheels and accel",
+        notes="polynomial road (grade 0.05*T7), exact map, white noise on wheels and accel",
     )
 
 

@@ -1,0 +1,276 @@
+"""The stack's own bus: dbc/vehicle_stack.dbc, the codec (counter, CRC-8 checksum, clamping)
+and the rx checks (counter repeat / gap)."""
+
+from __future__ import annotations
+
+import itertools
+
+import can
+import cantools
+import cantools.database
+import numpy as np
+import pytest
+
+from vehicle_stack.can import checksums
+from vehicle_stack.can.checksums import vs_crc8
+from vehicle_stack.can.codec import Codec, Rejected, RxMessage
+from vehicle_stack.can.rx_checks import RxChecks
+
+MESSAGES = {
+    "VS_WHEEL_SPEEDS": 0x100,
+    "VS_IMU": 0x110,
+    "VS_REF_POSITION": 0x120,
+    "VS_FORCE_CMD": 0x200,
+    "VS_STATUS": 0x300,
+}
+RX_NAMES = ("VS_WHEEL_SPEEDS", "VS_IMU", "VS_REF_POSITION")  # what the stack reads
+FRAME_FIELDS = ("COUNTER", "CHECKSUM")
+
+
+def rx_for(codec: Codec, name: str) -> RxMessage:
+    """The RxMessage of a message: via ``codec.lookup`` for the messages the stack reads;
+    the stack's own tx messages (command, status) are not inputs, so their RxMessage is
+    built by the codec's internal constructor."""
+    msg = codec.messages[name]
+    if name in RX_NAMES:
+        probe = can.Message(arbitration_id=msg.frame_id, is_extended_id=False, data=bytes(8))
+        return codec.lookup(probe)
+    return codec._rx_message(name, ())
+
+
+def crc8_sae_j1850_bitwise(data: bytes) -> int:
+    """Reference CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, no reflection, xorout 0xFF),
+    bit by bit, independent of the package's table."""
+    crc = 0xFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+def random_values(msg: cantools.database.can.Message, rng: np.random.Generator) -> dict:
+    return {
+        s.name: float(rng.uniform(float(s.minimum), float(s.maximum)))
+        for s in msg.signals
+        if s.name not in FRAME_FIELDS
+    }
+
+
+# ------------------------------------------------------------------------------ the DBC
+def test_dbc_loads_strict_with_the_documented_messages(db: cantools.database.can.Database) -> None:
+    assert {m.name: m.frame_id for m in db.messages} == MESSAGES
+    for msg in db.messages:
+        assert msg.length == 8
+        assert not msg.is_extended_frame
+        names = {s.name for s in msg.signals}
+        assert set(FRAME_FIELDS) <= names
+        counter = msg.get_signal_by_name("COUNTER")
+        assert (counter.start, counter.length, counter.byte_order) == (52, 4, "little_endian")
+        checksum = msg.get_signal_by_name("CHECKSUM")
+        assert (checksum.start, checksum.length, checksum.byte_order) == (
+            56,
+            8,
+            "little_endian",
+        )
+        for s in msg.signals:
+            assert s.byte_order == "little_endian", (msg.name, s.name)
+            assert s.minimum is not None and s.maximum is not None, (msg.name, s.name)
+
+
+def test_codec_loads_every_dbc_message(codec: Codec) -> None:
+    assert {n: m.frame_id for n, m in codec.messages.items()} == MESSAGES
+    assert sorted(rx.name for rx in codec.rx.values()) == sorted(RX_NAMES)
+
+
+# ------------------------------------------------------------------------------ CRC-8
+def test_crc8_sae_j1850_catalogue_check_value() -> None:
+    assert crc8_sae_j1850_bitwise(b"123456789") == 0x4B
+    crc = 0xFF
+    for byte in b"123456789":
+        crc = checksums._CRC8_SAE_J1850[crc ^ byte]
+    assert crc ^ 0xFF == 0x4B
+
+
+def test_vs_crc8_is_crc_over_id_little_endian_then_bytes_0_to_6() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        frame_id = int(rng.integers(0, 0x800))
+        data = bytes(rng.integers(0, 256, size=8, dtype=np.uint8))
+        expected = crc8_sae_j1850_bitwise(frame_id.to_bytes(2, "little") + data[:7])
+        assert vs_crc8(frame_id, data) == expected
+        # the last byte (the checksum itself) is not covered
+        assert vs_crc8(frame_id, data[:7] + bytes([data[7] ^ 0xFF])) == expected
+
+
+def test_checksum_scheme_lookup() -> None:
+    assert checksums.scheme("vs_crc8") is vs_crc8
+    with pytest.raises(KeyError, match="vs_crc8"):
+        checksums.scheme("nope")
+
+
+# ------------------------------------------------------------------------------ round trip
+@pytest.mark.parametrize("name", list(MESSAGES))
+def test_random_in_range_values_round_trip(
+    codec: Codec, db: cantools.database.can.Database, name: str
+) -> None:
+    msg = codec.messages[name]
+    rx = rx_for(codec, name)
+    rng = np.random.default_rng(sum(name.encode()))
+    for i in range(200):
+        values = random_values(msg, rng)
+        frame = codec.frame(name, values, counter=i, t=100.0 + i)
+        assert frame.arbitration_id == MESSAGES[name]
+        assert not frame.is_extended_id
+        assert frame.dlc == 8
+        assert frame.timestamp == 100.0 + i
+        if name in RX_NAMES:
+            assert codec.lookup(frame) == rx
+        decoded = codec.decode(rx, frame.data)
+        for sig in msg.signals:
+            if sig.name in FRAME_FIELDS:
+                continue
+            half = 0.5 * float(sig.scale)
+            assert abs(decoded[sig.name] - values[sig.name]) <= half * (1 + 1e-9), sig.name
+        assert decoded["COUNTER"] == i % 16
+        assert decoded["CHECKSUM"] == vs_crc8(MESSAGES[name], bytes(frame.data))
+        # an independent strict decode by cantools agrees
+        strict = db.decode_message(
+            frame.arbitration_id, frame.data, decode_choices=False, allow_truncated=False
+        )
+        assert strict == decoded
+
+
+def test_quantization_error_is_uniform_over_one_step(codec: Codec) -> None:
+    """0.01 m/s wheel-speed resolution: rounding, not truncation (std 0.01/sqrt(12))."""
+    rx = rx_for(codec, "VS_WHEEL_SPEEDS")
+    rng = np.random.default_rng(3)
+    v = rng.uniform(0.0, 80.0, size=2000)
+    err = []
+    for x in v:
+        vals = {"WHEEL_SPEED_FL": x}
+        decoded = codec.decode(rx, codec.encode("VS_WHEEL_SPEEDS", vals))
+        err.append(decoded["WHEEL_SPEED_FL"] - x)
+    err_a = np.asarray(err)
+    assert abs(err_a.mean()) < 0.0005
+    assert err_a.std() == pytest.approx(0.01 / np.sqrt(12.0), rel=0.1)
+
+
+@pytest.mark.parametrize("name", list(MESSAGES))
+def test_counter_rolls_over_modulo_16(codec: Codec, name: str) -> None:
+    rx = rx_for(codec, name)
+    seen = []
+    for k in range(40):
+        decoded = codec.decode(rx, codec.encode(name, {}, counter=k))
+        assert decoded["COUNTER"] == k % 16
+        seen.append(int(decoded["COUNTER"]))
+    assert seen[:17] == [*range(16), 0]
+
+
+@pytest.mark.parametrize("name", list(MESSAGES))
+def test_any_single_bit_flip_fails_the_checksum(codec: Codec, name: str) -> None:
+    rx = rx_for(codec, name)
+    rng = np.random.default_rng(len(name))
+    data = codec.encode(name, random_values(codec.messages[name], rng), counter=5)
+    codec.decode(rx, data)  # the clean frame is accepted
+    for bit in range(64):
+        bad = bytearray(data)
+        bad[bit // 8] ^= 1 << (bit % 8)
+        with pytest.raises(Rejected) as exc:
+            codec.decode(rx, bytes(bad))
+        assert exc.value.reason == "checksum", bit
+
+
+@pytest.mark.parametrize(("name", "other"), list(itertools.permutations(MESSAGES, 2)))
+def test_checksum_covers_the_frame_id(codec: Codec, name: str, other: str) -> None:
+    """The same 8 bytes read under another message's id fail the checksum."""
+    rng = np.random.default_rng(7)
+    data = codec.encode(name, random_values(codec.messages[name], rng), counter=3)
+    with pytest.raises(Rejected) as exc:
+        codec.decode(rx_for(codec, other), data)
+    assert exc.value.reason == "checksum"
+
+
+def test_values_beyond_range_are_clamped_on_encode(codec: Codec) -> None:
+    cases = {
+        "VS_WHEEL_SPEEDS": {"WHEEL_SPEED_FL": 500.0, "WHEEL_SPEED_RR": -3.0},
+        "VS_IMU": {"ACCEL_LONG": 1e6, "ACCEL_LAT": -1e6, "YAW_RATE": float("inf")},
+        "VS_REF_POSITION": {"REF_DISTANCE": 1e12, "REF_SPEED": -1.0, "REF_VALID": 7.0},
+        "VS_FORCE_CMD": {"FORCE_CMD": -1e9, "MODE": 99.0, "V_REF": 1e3},
+        "VS_STATUS": {"S_EST": -5.0, "FAULT_FLAGS": 1e9},
+    }
+    for name, values in cases.items():
+        msg = codec.messages[name]
+        decoded = codec.decode(rx_for(codec, name), codec.encode(name, values, counter=2))
+        for sig_name, value in values.items():
+            sig = msg.get_signal_by_name(sig_name)
+            expected = float(sig.maximum) if value > float(sig.maximum) else float(sig.minimum)
+            assert decoded[sig_name] == pytest.approx(expected, abs=0.5 * float(sig.scale))
+        assert decoded["COUNTER"] == 2
+
+
+def test_lookup_rejects_frames_by_kind(codec: Codec) -> None:
+    def reason(frame: can.Message) -> str:
+        with pytest.raises(Rejected) as exc:
+            codec.lookup(frame)
+        return exc.value.reason
+
+    ok = dict(arbitration_id=0x100, is_extended_id=False, data=bytes(8))
+    assert reason(can.Message(**ok, is_error_frame=True)) == "error_frame"
+    assert reason(can.Message(**ok, is_remote_frame=True)) == "remote_frame"
+    assert reason(can.Message(arbitration_id=0x100, is_extended_id=True, data=bytes(8))) == (
+        "unknown_id"
+    )
+    assert reason(can.Message(arbitration_id=0x200, is_extended_id=False, data=bytes(8))) == (
+        "unknown_id"
+    )
+    assert reason(can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(7))) == (
+        "dlc_mismatch"
+    )
+    fd = can.Message(arbitration_id=0x100, is_extended_id=False, is_fd=True, data=bytes(12))
+    assert reason(fd) == "fd_frame"
+
+
+# ------------------------------------------------------------------------------ rx checks
+def test_counter_repeat_is_rejected_and_gaps_are_counted(codec: Codec) -> None:
+    rx = rx_for(codec, "VS_WHEEL_SPEEDS")
+    imu = rx_for(codec, "VS_IMU")
+    checks = RxChecks()
+    checks.check_counter(rx, {"COUNTER": 14})
+    checks.check_counter(rx, {"COUNTER": 15})
+    checks.check_counter(rx, {"COUNTER": 0})  # roll-over is no gap
+    assert checks.counter_gaps == {}
+    with pytest.raises(Rejected) as exc:
+        checks.check_counter(rx, {"COUNTER": 0})
+    assert exc.value.reason == "counter_repeat"
+    checks.check_counter(rx, {"COUNTER": 1})  # the repeat did not move the counter on
+    assert checks.counter_gaps == {}
+    checks.check_counter(rx, {"COUNTER": 3})  # one frame lost, this one accepted
+    assert checks.counter_gaps == {"VS_WHEEL_SPEEDS": 1}
+    assert checks.lost_frames == {"VS_WHEEL_SPEEDS": 1}
+    checks.check_counter(rx, {"COUNTER": 1})  # 3 -> 1 across the wrap: 13 lost
+    assert checks.counter_gaps == {"VS_WHEEL_SPEEDS": 2}
+    assert checks.lost_frames == {"VS_WHEEL_SPEEDS": 14}
+    checks.check_counter(rx, {"COUNTER": 2})
+    # the counters of other messages are independent
+    checks.check_counter(imu, {"COUNTER": 2})
+    checks.check_counter(imu, {"COUNTER": 3})
+    assert checks.counter_gaps == {"VS_WHEEL_SPEEDS": 2}
+
+
+def test_rx_checks_age(codec: Codec) -> None:
+    rx = rx_for(codec, "VS_IMU")
+    checks = RxChecks()
+    assert checks.age("VS_IMU", 5.0) == float("inf")
+    checks.received(rx, 2.0)
+    assert checks.age("VS_IMU", 5.0) == pytest.approx(3.0)
+
+
+def test_rx_timeouts_from_the_dbc_cycle_times(codec: Codec) -> None:
+    periods = {rx.name: rx.period_s for rx in codec.rx.values()}
+    assert periods == pytest.approx(
+        {"VS_WHEEL_SPEEDS": 0.02, "VS_IMU": 0.01, "VS_REF_POSITION": 0.1}
+    )
+    for rx in codec.rx.values():
+        assert rx.counter_modulo == 16
+        assert rx.timeout_s == pytest.approx(5.0 * rx.period_s)

@@ -1,0 +1,200 @@
+"""CAN log formats: ``simulate`` to every format python-can writes, read back by python-can,
+the same commands from every format, can-utils interoperability, and every frame of a
+simulated log valid under the DBC."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import can
+import cantools.database
+import numpy as np
+import pytest
+from conftest import PaperTruth, ReplayRun, SimulatedLog, run_cli, simulate_json
+
+from vehicle_stack.can.checksums import vs_crc8
+from vehicle_stack.can.codec import Codec
+from vehicle_stack.errors import InputError
+from vehicle_stack.logs import log_stem, read_log, write_log
+from vehicle_stack.sim.run import sensor_frames
+
+CSV_BUG = (
+    "BUG: simulate --out x.csv writes unreadable CSV: sim.run.sensor_frames stamps frames "
+    "with numpy.float64 timestamps and python-can's CSVWriter writes repr(timestamp), i.e. "
+    "'np.float64(1780000000.001)', which CSVReader (and so replay) cannot parse"
+)
+ABSOLUTE = (".log", ".blf", ".csv", ".log.gz")  # formats that store absolute timestamps
+RELATIVE = (".asc", ".trc")  # formats whose timestamps python-can gives relative to a start
+
+
+def fmt_param(ext: str) -> Any:
+    return pytest.param(ext, id=ext)
+
+
+FORMATS = [fmt_param(ext) for ext in (".log", ".asc", ".blf", ".csv", ".trc", ".log.gz")]
+
+
+@pytest.fixture(scope="module")
+def reference_frames(paper_truth: PaperTruth, codec: Codec) -> list[can.Message]:
+    """The frames the simulator hands to the log writer (paper-sim, seed 7)."""
+    return sensor_frames(paper_truth.scenario, paper_truth.truth, codec)
+
+
+@pytest.fixture(scope="module")
+def simulated(
+    tmp_path_factory: pytest.TempPathFactory, paper_log: SimulatedLog
+) -> Callable[[str], SimulatedLog]:
+    """``simulate --scenario paper-sim --seed 7 --out x.EXT``, once per extension."""
+    cache: dict[str, SimulatedLog] = {".log": paper_log}
+
+    def get(ext: str) -> SimulatedLog:
+        if ext not in cache:
+            out = tmp_path_factory.mktemp("fmt") / f"x{ext}"
+            cache[ext] = SimulatedLog(out, simulate_json(out))
+        return cache[ext]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def replayed(
+    simulated: Callable[[str], SimulatedLog], paper_replay: ReplayRun
+) -> Callable[[str], dict[str, Any]]:
+    """``replay x.EXT --json``, once per extension (exit code checked by the tests)."""
+    cache: dict[str, dict[str, Any]] = {".log": {"rc": 0, **paper_replay.result}}
+
+    def get(ext: str) -> dict[str, Any]:
+        if ext not in cache:
+            run = run_cli(["replay", str(simulated(ext).log), "--json"])
+            cache[ext] = {"rc": run.rc, "err": run.err, **(run.json() if run.rc == 0 else {})}
+        return cache[ext]
+
+    return get
+
+
+@pytest.mark.parametrize("ext", FORMATS)
+def test_simulated_log_reads_back_identically(
+    ext: str, simulated: Callable[[str], SimulatedLog], reference_frames: list[can.Message]
+) -> None:
+    sim = simulated(ext)
+    assert sim.log.is_file()
+    assert sim.result["frames"] == len(reference_frames)
+    assert sim.result["out"] == str(sim.log)
+    stem = log_stem(sim.log)
+    for side in ("manifest.json", "map.csv", "truth_map.csv", "route.csv"):
+        assert stem.with_name(f"{stem.name}.{side}").is_file(), side
+
+    frames = list(can.LogReader(str(sim.log)))
+    assert len(frames) == len(reference_frames)
+    got_ids = [f.arbitration_id for f in frames]
+    assert got_ids == [f.arbitration_id for f in reference_frames]
+    assert [bytes(f.data) for f in frames] == [bytes(f.data) for f in reference_frames]
+    assert not any(f.is_extended_id or f.is_error_frame or f.is_remote_frame for f in frames)
+    got = np.array([f.timestamp for f in frames], dtype=float)
+    want = np.array([f.timestamp for f in reference_frames], dtype=float)
+    if ext in RELATIVE:
+        got, want = got - got[0], want - want[0]
+    np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("ext", FORMATS)
+def test_commands_hash_is_the_same_from_every_format(
+    ext: str, replayed: Callable[[str], dict[str, Any]]
+) -> None:
+    ref = replayed(".log")
+    result = replayed(ext)
+    assert result["rc"] == 0, result.get("err")
+    assert result["frames"] == ref["frames"]
+    assert result["frames_rejected"] == {}
+    assert result["control"]["commands"] == ref["control"]["commands"] > 0
+    assert result["commands_sha256"] == ref["commands_sha256"]
+
+
+def test_write_log_csv_round_trip_with_python_float_timestamps(tmp_path: Path) -> None:
+    """Frames with python-float timestamps (what the pipeline sends) survive CSV."""
+    frames = [
+        can.Message(timestamp=1780000000.0 + 0.01 * i, arbitration_id=0x200, data=bytes(8))
+        for i in range(5)
+    ]
+    out = tmp_path / "out.csv"
+    assert write_log(out, frames) == 5
+    back = list(read_log(out))
+    assert [f.timestamp for f in back] == pytest.approx([f.timestamp for f in frames], abs=1e-6)
+
+
+def test_write_log_csv_accepts_numpy_float_timestamps(tmp_path: Path) -> None:
+    frames = [
+        can.Message(timestamp=np.float64(1780000000.0 + 0.01 * i), arbitration_id=0x100)
+        for i in range(3)
+    ]
+    out = tmp_path / "np.csv"
+    write_log(out, frames)
+    assert len(list(read_log(out))) == 3
+
+
+def test_write_log_rejects_unknown_suffix(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match=r"x\.foo: unknown log format"):
+        write_log(tmp_path / "x.foo", [])
+
+
+def test_log_stem() -> None:
+    assert log_stem(Path("/a/drive.log.gz")) == Path("/a/drive")
+    assert log_stem(Path("/a/drive.blf")) == Path("/a/drive")
+    assert log_stem(Path("/a/drive.v2.asc")) == Path("/a/drive.v2")
+
+
+# ------------------------------------------------------------------------------ can-utils
+def test_candump_log_converts_with_can_utils_log2asc(
+    paper_log: SimulatedLog, tmp_path: Path
+) -> None:
+    log2asc = shutil.which("log2asc")
+    if log2asc is None:
+        pytest.skip("log2asc (can-utils) is not on PATH: apt-get install can-utils")
+    out = tmp_path / "from_log2asc.asc"
+    proc = subprocess.run(
+        [log2asc, "-I", str(paper_log.log), "-O", str(out), "vcan0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    ours = list(can.LogReader(str(paper_log.log)))
+    theirs = list(can.ASCReader(str(out)))
+    assert len(theirs) == len(ours) == paper_log.result["frames"]
+    assert [f.arbitration_id for f in theirs] == [f.arbitration_id for f in ours]
+    assert [bytes(f.data) for f in theirs] == [bytes(f.data) for f in ours]
+    rel_theirs = np.array([f.timestamp - theirs[0].timestamp for f in theirs])
+    rel_ours = np.array([f.timestamp - ours[0].timestamp for f in ours])
+    np.testing.assert_allclose(rel_theirs, rel_ours, atol=1e-6, rtol=0.0)
+
+
+# ------------------------------------------------------------------------------ validity
+def test_every_frame_decodes_strictly_with_a_valid_checksum_and_counter(
+    paper_log: SimulatedLog, db: cantools.database.can.Database
+) -> None:
+    last_counter: dict[int, int] = {}
+    n_by_id: dict[int, int] = {}
+    for frame in can.LogReader(str(paper_log.log)):
+        data = bytes(frame.data)
+        values = db.decode_message(
+            frame.arbitration_id, data, decode_choices=False, allow_truncated=False
+        )
+        assert len(data) == 8
+        assert values["CHECKSUM"] == data[7] == vs_crc8(frame.arbitration_id, data)
+        counter = int(values["COUNTER"])
+        prev = last_counter.get(frame.arbitration_id)
+        if prev is not None:
+            assert counter == (prev + 1) % 16
+        last_counter[frame.arbitration_id] = counter
+        n_by_id[frame.arbitration_id] = n_by_id.get(frame.arbitration_id, 0) + 1
+    # 100 Hz IMU, 50 Hz wheels, 10 Hz reference
+    assert set(n_by_id) == {0x100, 0x110, 0x120}
+    assert n_by_id[0x110] == pytest.approx(2 * n_by_id[0x100], abs=2)
+    assert n_by_id[0x100] == pytest.approx(5 * n_by_id[0x120], abs=5)
+    assert sum(n_by_id.values()) == paper_log.result["frames"]

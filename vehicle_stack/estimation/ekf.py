@@ -1,0 +1,182 @@
+"""The paper's EKF on a prior grade map (Localization: Eqs. 4-6, 8), with two extensions.
+
+State x = [s, v] (paper), optionally with the accelerometer bias b (beyond the paper:
+estimated online, so no calibration drive is needed) and the wheel-speed scale error
+eps (v_m = (1 + eps) v: a tire-radius error, the reason velocity integration drifts).
+
+Process (Eq. 4, Euler, dt between IMU samples):
+    s' = s + v dt
+    v' = v + (a_sensor - b - g p(s)) dt + w dt
+    b' = b + w_b,   eps' = eps
+Measurements:
+    v_m     = (1 + eps) v + eta_v                          (Eq. 6)
+    theta_m = asin(p(s - v tau)) + b / g + eta_theta       (Eqs. 6, 8)
+theta_m comes out of a low-pass filter whose group delay is tau: it is compared with the
+map where the vehicle was tau seconds ago. With the bias state off, theta_m and a_sensor
+arrive bias-corrected (the paper's calibrated b t) and the b / g term is absent.
+
+Updates use the Joseph form, so the covariance stays symmetric positive definite, and a
+chi-square gate on the normalized innovation squared rejects outliers. Pure numpy: no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.vehicle import G
+
+Array = npt.NDArray[np.float64]
+
+CHI2_1DOF_999 = 10.827566170662733  # scipy.stats.chi2.ppf(0.999, 1)
+
+IDX_S, IDX_V, IDX_B, IDX_EPS = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class EkfNoise:
+    """Model noise of the filter. The sensors' white noise is not here: it is learned
+    from the signals (estimation/noise.py) and passed to each step."""
+
+    grade_std: float = 0.008  # map grade error (2 m RMSE elevation data: about 0.8 %)
+    grade_corr_m: float = 100.0  # its correlation length along the road
+    wheel_scale_std: float = 0.005  # tire-radius error allowed for when eps is no state
+    bias_rw_mps2_per_sqrt_s: float = 2e-4  # random walk of the bias state
+    initial_s_std_m: float = 0.5
+    initial_v_std_mps: float = 0.5
+    initial_bias_std_mps2: float = 0.1
+    initial_eps_std: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not value >= 0.0:  # also rejects NaN
+                raise ValueError(f"{name} must be >= 0")
+
+
+@dataclass(frozen=True)
+class Innovation:
+    y: float
+    s: float  # innovation variance
+    nis: float  # normalized innovation squared
+    accepted: bool
+
+
+class GradeMapEKF:
+    def __init__(
+        self,
+        grade_map: GradeMap,
+        noise: EkfNoise,
+        s0_m: float,
+        v0_mps: float = 0.0,
+        estimate_bias: bool = True,
+        estimate_scale: bool = True,
+        gate: float = CHI2_1DOF_999,
+    ) -> None:
+        self.map = grade_map
+        self.noise = noise
+        self.estimate_bias = estimate_bias
+        self.estimate_scale = estimate_scale
+        self.n = 2 + int(estimate_bias) + int(estimate_scale)
+        self.i_b = IDX_B if estimate_bias else -1
+        self.i_eps = (IDX_B + int(estimate_bias)) if estimate_scale else -1
+        self.x = np.zeros(self.n)
+        self.x[IDX_S] = s0_m
+        self.x[IDX_V] = v0_mps
+        var = [noise.initial_s_std_m**2, noise.initial_v_std_mps**2]
+        if estimate_bias:
+            var.append(noise.initial_bias_std_mps2**2)
+        if estimate_scale:
+            var.append(noise.initial_eps_std**2)
+        self.P = np.diag(var)
+        self.gate = gate
+
+    # -- helpers -------------------------------------------------------------------------
+    @property
+    def bias(self) -> float:
+        return float(self.x[self.i_b]) if self.estimate_bias else 0.0
+
+    @property
+    def eps(self) -> float:
+        return float(self.x[self.i_eps]) if self.estimate_scale else 0.0
+
+    def _grade(self, s: float) -> tuple[float, float]:
+        return float(self.map.grade_at(s)), float(self.map.dgrade_ds_at(s))
+
+    # -- process -------------------------------------------------------------------------
+    def predict(self, dt: float, a_sensor: float, accel_std: float) -> None:
+        """Eq. 4 over dt with the accelerometer reading (white noise std accel_std) as the
+        known input."""
+        if dt <= 0.0:
+            return
+        nz = self.noise
+        s, v = self.x[IDX_S], self.x[IDX_V]
+        p, dp = self._grade(s)
+        F = np.eye(self.n)
+        F[IDX_S, IDX_V] = dt
+        F[IDX_V, IDX_S] = -G * dp * dt
+        a = a_sensor - self.bias - G * p
+        if self.estimate_bias:
+            F[IDX_V, self.i_b] = -dt
+        self.x[IDX_S] = s + v * dt
+        self.x[IDX_V] = v + a * dt
+        Q = np.zeros((self.n, self.n))
+        # accelerometer white noise, and the map's grade error: an acceleration error
+        # correlated over grade_corr_m, i.e. over tau_c = grade_corr_m / v seconds.
+        tau_c = nz.grade_corr_m / max(abs(v), 1.0)
+        q_v = accel_std**2 * dt * dt + (G * nz.grade_std) ** 2 * 2.0 * tau_c * dt
+        Q[IDX_V, IDX_V] = q_v
+        if self.estimate_bias:
+            Q[self.i_b, self.i_b] = nz.bias_rw_mps2_per_sqrt_s**2 * dt
+        self.P = F @ self.P @ F.T + Q
+
+    # -- measurements --------------------------------------------------------------------
+    def _update(self, y: float, H: Array, r: float, force: bool = False) -> Innovation:
+        PHt = self.P @ H
+        s_var = float(H @ PHt) + r
+        nis = y * y / s_var
+        if nis > self.gate and not force:
+            return Innovation(y, s_var, nis, False)
+        K = PHt / s_var
+        self.x = self.x + K * y
+        IKH = np.eye(self.n) - np.outer(K, H)
+        self.P = IKH @ self.P @ IKH.T + r * np.outer(K, K)
+        return Innovation(y, s_var, nis, True)
+
+    def update_speed(self, v_m: float, wheel_std: float, force: bool = False) -> Innovation:
+        """v_m = (1 + eps) v + eta_v (Eq. 6), eta_v of std wheel_std.
+
+        ``force`` skips the gate: when the speed has been gated out for a while, the
+        filter, not the wheels, is wrong."""
+        v, eps = self.x[IDX_V], self.eps
+        H = np.zeros(self.n)
+        H[IDX_V] = 1.0 + eps
+        r = wheel_std**2
+        if self.estimate_scale:
+            H[self.i_eps] = v
+        else:
+            r += (self.noise.wheel_scale_std * v) ** 2
+        return self._update(v_m - (1.0 + eps) * v, H, r, force)
+
+    def theta_residual(self, theta_m: float, tau_s: float) -> tuple[float, Array]:
+        """Innovation y and Jacobian H of theta_m = asin(p(s - v tau)) + b / g."""
+        s, v = self.x[IDX_S], self.x[IDX_V]
+        s_lag = s - v * tau_s
+        p, dp = self._grade(s_lag)
+        dasin = dp / math.sqrt(1.0 - p * p)
+        H = np.zeros(self.n)
+        H[IDX_S] = dasin
+        H[IDX_V] = -tau_s * dasin
+        h = math.asin(p)
+        if self.estimate_bias:
+            H[self.i_b] = 1.0 / G
+            h += self.bias / G
+        return theta_m - h, H
+
+    def update_theta(self, theta_m: float, tau_s: float, theta_std: float) -> Innovation:
+        """theta_m = asin(p(s - v tau)) + b / g + eta_theta (Eqs. 6, 8)."""
+        y, H = self.theta_residual(theta_m, tau_s)
+        return self._update(y, H, theta_std**2)

@@ -1,0 +1,200 @@
+"""Timing around the EKF: which sample predicts, which updates, what is stale.
+
+The IMU drives the prediction (each reading is the mean acceleration over the period that
+just ended); wheel speeds update v_m at their rate and, through the inclination meter,
+theta_m every ``theta_every`` samples. Velocity integration runs beside it on the same
+wheel speeds. Stale wheel speeds leave the filter predicting only (flagged); a stale IMU
+makes the prediction assume constant speed with a larger process noise (flagged).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+
+from vehicle_stack.config import EstimatorConfig
+from vehicle_stack.estimation.dead_reckoning import DeadReckoning
+from vehicle_stack.estimation.ekf import GradeMapEKF, Innovation
+from vehicle_stack.estimation.noise import WhiteNoiseMonitor
+from vehicle_stack.estimation.preprocessing import InclinationMeter
+from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.messages import Estimate, EstimatorMode
+from vehicle_stack.vehicle import G
+
+
+@dataclass
+class Estimator:
+    config: EstimatorConfig
+    grade_map: GradeMap | None
+    imu_rate_hz: float
+    wheel_rate_hz: float
+    dead_reckoning: DeadReckoning = field(init=False)
+    ekf: GradeMapEKF | None = field(init=False)
+    meter: InclinationMeter = field(init=False)
+    t: float | None = None  # time the EKF state refers to
+    t_imu: float = -math.inf
+    t_wheel: float = -math.inf
+    a_last: float | None = None
+    wheel_samples: int = 0
+    gated: Counter[str] = field(default_factory=Counter)
+    updates: Counter[str] = field(default_factory=Counter)
+    last_v_innovation: Innovation | None = None
+    last_theta_innovation: Innovation | None = None
+    left_map: int = 0
+    gate_recoveries: int = 0
+    accel_noise: WhiteNoiseMonitor = field(init=False)
+    wheel_noise: WhiteNoiseMonitor = field(init=False)
+
+    def __post_init__(self) -> None:
+        cfg = self.config
+        self.dead_reckoning = DeadReckoning(s_m=cfg.s0_m)
+        self.ekf = None
+        if self.grade_map is not None and cfg.kind == "ekf":
+            self.ekf = GradeMapEKF(
+                self.grade_map,
+                cfg.noise,
+                cfg.s0_m,
+                estimate_bias=cfg.estimate_bias,
+                estimate_scale=cfg.estimate_scale,
+            )
+        self.meter = InclinationMeter(cfg.lowpass_cutoff_hz, self.imu_rate_hz, self.wheel_rate_hz)
+        self.accel_noise = WhiteNoiseMonitor(cfg.initial_accel_std_mps2, cfg.accel_std_floor_mps2)
+        self.wheel_noise = WhiteNoiseMonitor(cfg.initial_wheel_std_mps, cfg.wheel_std_floor_mps)
+        self._theta_period_s = cfg.theta_every / self.wheel_rate_hz
+        self._theta_var = cfg.noise.grade_std**2  # per-sample theta variance (matched)
+        self._theta_samples = 0
+        self._speed_rejections = 0
+
+    def _bias_correction(self, t: float) -> float:
+        """The paper's calibrated bias b(t) = b0 + b1 t (only without the bias state)."""
+        if self.config.estimate_bias:
+            return 0.0
+        b0, b1 = self.config.bias_calibration
+        return b0 + b1 * t
+
+    def _predict_to(self, t: float, a_sensor: float | None) -> None:
+        ekf = self.ekf
+        if ekf is None or self.t is None:
+            self.t = t if self.t is None else max(self.t, t)
+            return
+        dt = t - self.t
+        if dt <= 0.0:
+            return
+        if dt > self.config.max_predict_s:
+            dt = self.config.max_predict_s  # a gap: do not run the model across it blind
+        if a_sensor is None:  # no accelerometer: constant speed, larger process noise
+            p = float(ekf.map.grade_at(ekf.x[0]))
+            a_sensor = G * p + ekf.bias
+            ekf.P[1, 1] += (self.config.no_imu_accel_std_mps2 * dt) ** 2
+        ekf.predict(dt, a_sensor, self.accel_noise.std)
+        self.t = t
+
+    def imu_stale(self, t: float) -> bool:
+        return t - self.t_imu > self.config.stale_after_s
+
+    def wheels_stale(self, t: float) -> bool:
+        return t - self.t_wheel > self.config.stale_after_s
+
+    def on_accel(self, t: float, a_sensor: float) -> None:
+        a = a_sensor - self._bias_correction(t)
+        if t - self.t_imu > self.config.stale_after_s:
+            self.meter.reset()
+            self.accel_noise.break_sequence()
+        self.accel_noise.add(a)
+        self._predict_to(t, a)
+        self.meter.accel(a)
+        self.a_last = a
+        self.t_imu = max(self.t_imu, t)
+
+    def on_wheel_speed(self, t: float, v_m: float) -> None:
+        if t - self.t_wheel > self.config.stale_after_s:
+            self.meter.reset()
+        if v_m > self.config.moving_mps:
+            self.wheel_noise.add(v_m)
+        else:
+            self.wheel_noise.break_sequence()
+        dr = self.dead_reckoning
+        if dr.t is not None and t - dr.t > self.config.max_predict_s:
+            dr.t = None  # do not integrate across a gap in the wheel speeds
+        dr.update(t, v_m)
+        self.t_wheel = max(self.t_wheel, t)
+        self.wheel_samples += 1
+        ekf = self.ekf
+        if ekf is None:
+            return
+        if self.t is None:  # first wheel speed: start the filter at the known position
+            ekf.x[1] = v_m
+            self.t = t
+        self._predict_to(t, None if self.imu_stale(t) else self.a_last)
+        force = self._speed_rejections >= self.config.gate_recovery
+        self.last_v_innovation = inn = ekf.update_speed(v_m, self.wheel_noise.std, force)
+        self._speed_rejections = 0 if inn.accepted and not force else self._speed_rejections + 1
+        if force:
+            self._speed_rejections = 0
+            self.gate_recoveries += 1
+        self._count("wheel_speed", inn)
+        self.meter.speed(t, v_m)
+        theta = self.meter.theta
+        if (
+            theta is not None
+            and not self.imu_stale(t)
+            and self.wheel_samples % self.config.theta_every == 0
+        ):
+            if self.grade_map is not None and not self.grade_map.contains(ekf.x[0]):
+                self.left_map += 1
+                return
+            sensor_std = self.meter.noise_std(
+                self.accel_noise.std, self.wheel_noise.std, self._theta_period_s
+            )
+            theta_std = self._theta_std(theta, sensor_std)
+            self.last_theta_innovation = inn = ekf.update_theta(
+                theta, self.meter.delay_s, theta_std
+            )
+            self._count("theta", inn)
+
+    def _theta_std(self, theta: float, sensor_std: float) -> float:
+        """theta_m noise per update: covariance matching on the innovations (the map's
+        error is not known in advance), never below the sensors' own share."""
+        ekf = self.ekf
+        assert ekf is not None
+        y, H = ekf.theta_residual(theta, self.meter.delay_s)
+        excess = y * y - float(H @ ekf.P @ H)
+        inflation = self.meter.inflation(self._theta_period_s)
+        n = min(self._theta_samples + 1, self.config.theta_window)
+        sample = min(max(excess / inflation, 0.0), 25.0 * self._theta_var)
+        self._theta_var += (sample - self._theta_var) / n
+        self._theta_samples += 1
+        return math.sqrt(max(self._theta_var * inflation, sensor_std**2))
+
+    def _count(self, name: str, inn: Innovation) -> None:
+        self.updates[name] += 1
+        if not inn.accepted:
+            self.gated[name] += 1
+
+    def mode(self, t: float) -> EstimatorMode:
+        if self.ekf is None:
+            return EstimatorMode.DEAD_RECKONING
+        if self.wheels_stale(t):
+            return EstimatorMode.EKF_PREDICT_ONLY
+        return EstimatorMode.EKF
+
+    def estimate(self, t: float) -> Estimate:
+        """The state extrapolated to t (no change to the filter)."""
+        if self.ekf is None or self.t is None:
+            dr = self.dead_reckoning
+            return Estimate(
+                t, dr.position_at(t), dr.v_mps, math.nan, math.nan, math.nan, self.mode(t)
+            )
+        x, P = self.ekf.x, self.ekf.P
+        dt = max(t - self.t, 0.0)
+        p_ss = P[0, 0] + 2 * dt * P[0, 1] + dt * dt * P[1, 1]
+        return Estimate(
+            t,
+            float(x[0] + x[1] * dt),
+            float(x[1]),
+            float(p_ss),
+            float(P[0, 1] + dt * P[1, 1]),
+            float(P[1, 1]),
+            self.mode(t),
+        )
