@@ -65,8 +65,15 @@ def _cmd_demo(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
+def _errors(block: dict[str, float]) -> str:
+    if not block:
+        return "no reference in the log"
+    return f"{block['rmse_m']:.2f} m / {block['final_error_m']:.2f} m"
+
+
 def _print_demo_table(r: dict[str, Any]) -> None:
     dr = r.get("dead_reckoning", {})
+    ekf = r.get("ekf", {})
     c = r["control"]
     rows = [
         ("log", r["log"]),
@@ -75,11 +82,8 @@ def _print_demo_table(r: dict[str, Any]) -> None:
             f"{r['frames']} ({r['frames_used']} / {sum(r['frames_rejected'].values())})",
         ),
         ("drive duration", f"{r['duration_s']:.1f} s"),
-        (
-            "dead reckoning RMSE / final",
-            f"{dr.get('rmse_m', float('nan')):.2f} m / "
-            f"{dr.get('final_error_m', float('nan')):.2f} m",
-        ),
+        ("EKF position RMSE / final", _errors(ekf)),
+        ("dead reckoning RMSE / final", _errors(dr)),
         ("commands", f"{c['commands']}  modes {c['modes']}"),
         ("MPC solve p50 / p99", f"{c['solve_us_p50']:.0f} us / {c['solve_us_p99']:.0f} us"),
         ("commanded traction energy", f"{c['energy_kwh']:.3f} kWh"),
