@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vehicle_stack.estimation.ekf import EkfNoise
+from vehicle_stack.estimation.map_matching import MatchConfig
 from vehicle_stack.tomlconf import from_dict, read_toml
 from vehicle_stack.vehicle import VehicleParams
 
@@ -20,6 +21,7 @@ class EstimatorConfig:
     theta_every: int = 5  # theta_m update every n-th wheel-speed sample
     estimate_bias: bool = False  # bias as a state; False: the paper's calibrated b0 + b1 t
     estimate_scale: bool = False  # wheel-speed scale error as a state
+    estimate_grade_error: bool = False  # the map's grade error as a state
     bias_calibration: tuple[float, float] = (0.0, 0.0)  # b0 (m/s^2), b1 (m/s^3)
     no_imu_accel_std_mps2: float = 1.0  # process noise while the IMU is stale
     # Sensor white noise: learned online from the signals (estimation/noise.py), from these
@@ -32,6 +34,9 @@ class EstimatorConfig:
     gate_recovery: int = 10  # speed gated out this many times in a row: accept it anyway
     theta_window: int = 300  # theta_m updates over which its noise is matched
     noise: EkfNoise = field(default_factory=EkfNoise)
+    theta_updates: bool = True  # the paper's theta_m update of the EKF
+    map_matching: bool = True  # position fixes from grade-profile matching
+    matching: MatchConfig = field(default_factory=MatchConfig)
 
     def __post_init__(self) -> None:
         if self.kind not in ("ekf", "dead_reckoning"):

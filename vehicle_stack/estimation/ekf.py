@@ -1,19 +1,26 @@
-"""The paper's EKF on a prior grade map (Localization: Eqs. 4-6, 8), with two extensions.
+"""The paper's EKF on a prior grade map (Localization: Eqs. 4-6, 8), with extensions.
 
-State x = [s, v] (paper), optionally with the accelerometer bias b (beyond the paper:
-estimated online, so no calibration drive is needed) and the wheel-speed scale error
-eps (v_m = (1 + eps) v: a tire-radius error, the reason velocity integration drifts).
+State x = [s, v] (paper), optionally extended by
+- b: the accelerometer bias, estimated online (so no calibration drive is needed);
+- eps: the wheel-speed scale error, v_m = (1 + eps) v (a tire-radius error: the reason
+  velocity integration drifts);
+- d: the map's grade error at the vehicle, a first-order Gauss-Markov process in
+  distance (std ``grade_std``, correlation length ``grade_corr_m``). Elevation data are
+  wrong by metres over hundreds of metres: the same error enters the process (through
+  g p(s)) and the inclination measurement, and the state lets the filter tell it from a
+  position error.
 
 Process (Eq. 4, Euler, dt between IMU samples):
     s' = s + v dt
-    v' = v + (a_sensor - b - g p(s)) dt + w dt
-    b' = b + w_b,   eps' = eps
+    v' = v + (a_sensor - b - g (p(s) + d)) dt + w dt
+    b' = b + w_b,   eps' = eps,   d' = phi d + w_d,  phi = exp(-v dt / L)
 Measurements:
-    v_m     = (1 + eps) v + eta_v                          (Eq. 6)
-    theta_m = asin(p(s - v tau)) + b / g + eta_theta       (Eqs. 6, 8)
+    v_m     = (1 + eps) v + eta_v                                (Eq. 6)
+    theta_m = asin(p(s - v tau) + d) + b / g + eta_theta        (Eqs. 6, 8)
 theta_m comes out of a low-pass filter whose group delay is tau: it is compared with the
 map where the vehicle was tau seconds ago. With the bias state off, theta_m and a_sensor
-arrive bias-corrected (the paper's calibrated b t) and the b / g term is absent.
+arrive bias-corrected (the paper's calibrated b t). With the grade-error state off, the
+map error is allowed for as white process noise of the same power.
 
 Updates use the Joseph form, so the covariance stays symmetric positive definite, and a
 chi-square gate on the normalized innovation squared rejects outliers. Pure numpy: no I/O.
@@ -34,7 +41,7 @@ Array = npt.NDArray[np.float64]
 
 CHI2_1DOF_999 = 10.827566170662733  # scipy.stats.chi2.ppf(0.999, 1)
 
-IDX_S, IDX_V, IDX_B, IDX_EPS = 0, 1, 2, 3
+IDX_S, IDX_V = 0, 1
 
 
 @dataclass(frozen=True)
@@ -74,23 +81,29 @@ class GradeMapEKF:
         v0_mps: float = 0.0,
         estimate_bias: bool = True,
         estimate_scale: bool = True,
+        estimate_grade_error: bool = True,
         gate: float = CHI2_1DOF_999,
     ) -> None:
         self.map = grade_map
         self.noise = noise
         self.estimate_bias = estimate_bias
         self.estimate_scale = estimate_scale
-        self.n = 2 + int(estimate_bias) + int(estimate_scale)
-        self.i_b = IDX_B if estimate_bias else -1
-        self.i_eps = (IDX_B + int(estimate_bias)) if estimate_scale else -1
+        self.estimate_grade_error = estimate_grade_error
+        var = [noise.initial_s_std_m**2, noise.initial_v_std_mps**2]
+        self.i_b = self.i_eps = self.i_d = -1
+        if estimate_bias:
+            self.i_b = len(var)
+            var.append(noise.initial_bias_std_mps2**2)
+        if estimate_scale:
+            self.i_eps = len(var)
+            var.append(noise.initial_eps_std**2)
+        if estimate_grade_error:
+            self.i_d = len(var)
+            var.append(noise.grade_std**2)
+        self.n = len(var)
         self.x = np.zeros(self.n)
         self.x[IDX_S] = s0_m
         self.x[IDX_V] = v0_mps
-        var = [noise.initial_s_std_m**2, noise.initial_v_std_mps**2]
-        if estimate_bias:
-            var.append(noise.initial_bias_std_mps2**2)
-        if estimate_scale:
-            var.append(noise.initial_eps_std**2)
         self.P = np.diag(var)
         self.gate = gate
 
@@ -102,6 +115,10 @@ class GradeMapEKF:
     @property
     def eps(self) -> float:
         return float(self.x[self.i_eps]) if self.estimate_scale else 0.0
+
+    @property
+    def grade_error(self) -> float:
+        return float(self.x[self.i_d]) if self.estimate_grade_error else 0.0
 
     def _grade(self, s: float) -> tuple[float, float]:
         return float(self.map.grade_at(s)), float(self.map.dgrade_ds_at(s))
@@ -116,21 +133,28 @@ class GradeMapEKF:
         s, v = self.x[IDX_S], self.x[IDX_V]
         p, dp = self._grade(s)
         F = np.eye(self.n)
+        Q = np.zeros((self.n, self.n))
         F[IDX_S, IDX_V] = dt
         F[IDX_V, IDX_S] = -G * dp * dt
-        a = a_sensor - self.bias - G * p
+        a = a_sensor - self.bias - G * (p + self.grade_error)
+        q_v = accel_std**2 * dt * dt
         if self.estimate_bias:
             F[IDX_V, self.i_b] = -dt
+            Q[self.i_b, self.i_b] = nz.bias_rw_mps2_per_sqrt_s**2 * dt
+        if self.estimate_grade_error:
+            F[IDX_V, self.i_d] = -G * dt
+            phi = math.exp(-abs(v) * dt / nz.grade_corr_m)
+            F[self.i_d, self.i_d] = phi
+            Q[self.i_d, self.i_d] = nz.grade_std**2 * (1.0 - phi * phi)
+            self.x[self.i_d] *= phi
+        else:
+            # the map's grade error as white noise of the same power: an acceleration
+            # error correlated over grade_corr_m, i.e. over tau_c = grade_corr_m / v.
+            tau_c = nz.grade_corr_m / max(abs(v), 1.0)
+            q_v += (G * nz.grade_std) ** 2 * 2.0 * tau_c * dt
+        Q[IDX_V, IDX_V] = q_v
         self.x[IDX_S] = s + v * dt
         self.x[IDX_V] = v + a * dt
-        Q = np.zeros((self.n, self.n))
-        # accelerometer white noise, and the map's grade error: an acceleration error
-        # correlated over grade_corr_m, i.e. over tau_c = grade_corr_m / v seconds.
-        tau_c = nz.grade_corr_m / max(abs(v), 1.0)
-        q_v = accel_std**2 * dt * dt + (G * nz.grade_std) ** 2 * 2.0 * tau_c * dt
-        Q[IDX_V, IDX_V] = q_v
-        if self.estimate_bias:
-            Q[self.i_b, self.i_b] = nz.bias_rw_mps2_per_sqrt_s**2 * dt
         self.P = F @ self.P @ F.T + Q
 
     # -- measurements --------------------------------------------------------------------
@@ -161,22 +185,30 @@ class GradeMapEKF:
             r += (self.noise.wheel_scale_std * v) ** 2
         return self._update(v_m - (1.0 + eps) * v, H, r, force)
 
-    def theta_residual(self, theta_m: float, tau_s: float) -> tuple[float, Array]:
-        """Innovation y and Jacobian H of theta_m = asin(p(s - v tau)) + b / g."""
-        s, v = self.x[IDX_S], self.x[IDX_V]
-        s_lag = s - v * tau_s
-        p, dp = self._grade(s_lag)
-        dasin = dp / math.sqrt(1.0 - p * p)
+    def update_position(self, shift_m: float, std_m: float, force: bool = False) -> Innovation:
+        """A position fix: the true s is the estimate plus shift_m (std std_m)."""
         H = np.zeros(self.n)
-        H[IDX_S] = dasin
-        H[IDX_V] = -tau_s * dasin
+        H[IDX_S] = 1.0
+        return self._update(shift_m, H, std_m**2, force)
+
+    def theta_residual(self, theta_m: float, tau_s: float) -> tuple[float, Array]:
+        """Innovation y and Jacobian H of theta_m = asin(p(s - v tau) + d) + b / g."""
+        s, v = self.x[IDX_S], self.x[IDX_V]
+        p, dp = self._grade(s - v * tau_s)
+        p += self.grade_error
+        dasin = 1.0 / math.sqrt(1.0 - p * p)
+        H = np.zeros(self.n)
+        H[IDX_S] = dp * dasin
+        H[IDX_V] = -tau_s * dp * dasin
         h = math.asin(p)
+        if self.estimate_grade_error:
+            H[self.i_d] = dasin
         if self.estimate_bias:
             H[self.i_b] = 1.0 / G
             h += self.bias / G
         return theta_m - h, H
 
     def update_theta(self, theta_m: float, tau_s: float, theta_std: float) -> Innovation:
-        """theta_m = asin(p(s - v tau)) + b / g + eta_theta (Eqs. 6, 8)."""
+        """theta_m = asin(p(s - v tau) + d) + b / g + eta_theta (Eqs. 6, 8)."""
         y, H = self.theta_residual(theta_m, tau_s)
         return self._update(y, H, theta_std**2)

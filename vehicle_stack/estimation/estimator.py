@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from vehicle_stack.config import EstimatorConfig
 from vehicle_stack.estimation.dead_reckoning import DeadReckoning
 from vehicle_stack.estimation.ekf import GradeMapEKF, Innovation
+from vehicle_stack.estimation.map_matching import Fix, GradeProfileMatcher
 from vehicle_stack.estimation.noise import WhiteNoiseMonitor
 from vehicle_stack.estimation.preprocessing import InclinationMeter
 from vehicle_stack.grade_map import GradeMap
@@ -43,6 +44,8 @@ class Estimator:
     last_theta_innovation: Innovation | None = None
     left_map: int = 0
     gate_recoveries: int = 0
+    matcher: GradeProfileMatcher | None = field(default=None, init=False)
+    last_fix: Fix | None = None
     accel_noise: WhiteNoiseMonitor = field(init=False)
     wheel_noise: WhiteNoiseMonitor = field(init=False)
 
@@ -57,7 +60,10 @@ class Estimator:
                 cfg.s0_m,
                 estimate_bias=cfg.estimate_bias,
                 estimate_scale=cfg.estimate_scale,
+                estimate_grade_error=cfg.estimate_grade_error,
             )
+        if self.ekf is not None and self.grade_map is not None and cfg.map_matching:
+            self.matcher = GradeProfileMatcher(self.grade_map, cfg.matching)
         self.meter = InclinationMeter(cfg.lowpass_cutoff_hz, self.imu_rate_hz, self.wheel_rate_hz)
         self.accel_noise = WhiteNoiseMonitor(cfg.initial_accel_std_mps2, cfg.accel_std_floor_mps2)
         self.wheel_noise = WhiteNoiseMonitor(cfg.initial_wheel_std_mps, cfg.wheel_std_floor_mps)
@@ -144,6 +150,9 @@ class Estimator:
             if self.grade_map is not None and not self.grade_map.contains(ekf.x[0]):
                 self.left_map += 1
                 return
+            self._match(theta, v_m)
+            if not self.config.theta_updates:
+                return
             sensor_std = self.meter.noise_std(
                 self.accel_noise.std, self.wheel_noise.std, self._theta_period_s
             )
@@ -152,6 +161,21 @@ class Estimator:
                 theta, self.meter.delay_s, theta_std
             )
             self._count("theta", inn)
+
+    def _match(self, theta: float, v_m: float) -> None:
+        """Feed the profile matcher; apply its fix as a position update when one is due."""
+        if self.matcher is None or self.ekf is None:
+            return
+        odo = self.dead_reckoning.s_m
+        self.matcher.add(odo - v_m * self.meter.delay_s, theta)
+        if self.matcher.due():
+            fix = self.matcher.match(
+                odo, float(self.ekf.x[0]), math.sqrt(max(self.ekf.P[0, 0], 0.0))
+            )
+            if fix is not None:
+                self.last_fix = fix
+                inn = self.ekf.update_position(fix.shift_m, fix.std_m, force=True)
+                self._count("position_fix", inn)
 
     def _theta_std(self, theta: float, sensor_std: float) -> float:
         """theta_m noise per update: covariance matching on the innovations (the map's

@@ -1,0 +1,124 @@
+"""Unit tests of the estimator's parts: noise monitor, low-pass, profile matching, EKF."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from vehicle_stack.estimation.ekf import EkfNoise, GradeMapEKF
+from vehicle_stack.estimation.map_matching import GradeProfileMatcher, MatchConfig
+from vehicle_stack.estimation.noise import WhiteNoiseMonitor
+from vehicle_stack.estimation.preprocessing import InclinationMeter, StreamingLowPass
+from vehicle_stack.grade_map import GradeMap
+
+
+def hilly_map(length: float = 3000.0) -> GradeMap:
+    s = np.arange(0.0, length + 1.0, 1.0)
+    grade = 0.04 * np.sin(2 * np.pi * s / 300.0) + 0.02 * np.sin(2 * np.pi * s / 77.0 + 1.0)
+    altitude = np.concatenate([[0.0], np.cumsum(0.5 * (grade[1:] + grade[:-1]))])
+    return GradeMap(s, altitude, grade)
+
+
+@pytest.mark.parametrize("std", [0.01, 0.05, 0.3])
+def test_white_noise_monitor_recovers_the_noise_of_a_smooth_signal(std: float) -> None:
+    rng = np.random.default_rng(1)
+    t = np.arange(20000) * 0.02
+    x = 10.0 + 3.0 * np.sin(0.2 * t) + rng.normal(0.0, std, t.size)
+    mon = WhiteNoiseMonitor(initial_std=1.0, floor_std=1e-4)
+    for v in x:
+        mon.add(float(v))
+    assert mon.std == pytest.approx(std, rel=0.1)
+
+
+def test_white_noise_monitor_floor_and_break() -> None:
+    mon = WhiteNoiseMonitor(initial_std=0.1, floor_std=0.02)
+    for v in np.full(500, 3.0):
+        mon.add(float(v))
+    assert mon.std == 0.02  # a constant signal has no noise: the floor holds
+    mon.break_sequence()
+    mon.add(100.0)  # a jump across a break is not a second difference
+    assert mon.std == 0.02
+
+
+def test_streaming_low_pass_matches_scipy_and_its_group_delay() -> None:
+    f = StreamingLowPass(0.5, 50.0)
+    x = np.random.default_rng(2).normal(size=2000)
+    ours = np.array([f(float(v)) for v in x])
+    zi = signal.sosfilt_zi(f._sos) * x[0]
+    ref, _ = signal.sosfilt(f._sos, x, zi=zi)
+    assert np.max(np.abs(ours - ref)) < 1e-12
+    # a slow ramp comes out delayed by the group delay
+    g = StreamingLowPass(0.5, 50.0)
+    ramp = np.arange(5000) * 0.02
+    out = np.array([g(float(v)) for v in ramp])
+    assert ramp[-1] - out[-1] == pytest.approx(g.group_delay_s, rel=0.01)
+
+
+def test_inclination_meter_measures_a_constant_slope() -> None:
+    meter = InclinationMeter(0.5, 100.0, 50.0)
+    grade, accel = 0.05, 0.3  # accelerating uphill
+    for k in range(3000):
+        t = k * 0.01
+        meter.accel(accel + 9.81 * grade)
+        if k % 2 == 0:
+            meter.speed(t, 2.0 + accel * t)
+    assert meter.theta == pytest.approx(math.asin(grade), abs=1e-4)
+
+
+def test_profile_matcher_finds_a_known_shift() -> None:
+    gm = hilly_map()
+    rng = np.random.default_rng(3)
+    matcher = GradeProfileMatcher(gm, MatchConfig(window_m=400.0, every_m=50.0))
+    true_offset = 7.3  # the estimate is 7.3 m behind the truth
+    fixes = []
+    for s_true in np.arange(500.0, 1500.0, 0.5):
+        theta = math.asin(gm.grade_at(s_true)) + 0.003 + rng.normal(0.0, 0.002)  # + a bias
+        matcher.add(s_true, theta)
+        if matcher.due():
+            fix = matcher.match(s_true, s_true - true_offset)
+            if fix is not None:
+                fixes.append(fix)
+    assert len(fixes) >= 5
+    for fix in fixes:
+        assert fix.shift_m == pytest.approx(true_offset, abs=max(3 * fix.std_m, 0.5))
+
+
+def test_profile_matcher_gives_no_fix_on_a_flat_road() -> None:
+    s = np.arange(0.0, 2001.0, 5.0)
+    flat = GradeMap(s, np.zeros_like(s), np.zeros_like(s))
+    matcher = GradeProfileMatcher(flat)
+    rng = np.random.default_rng(4)
+    for x in np.arange(0.0, 1500.0, 1.0):
+        matcher.add(x, rng.normal(0.0, 0.002))
+        if matcher.due():
+            assert matcher.match(x, x) is None
+    assert matcher.rejected["featureless"] > 0
+
+
+def test_ekf_covariance_stays_symmetric_positive_definite() -> None:
+    gm = hilly_map()
+    ekf = GradeMapEKF(gm, EkfNoise(), 100.0, 10.0, True, True, True)
+    rng = np.random.default_rng(5)
+    for k in range(3000):
+        ekf.predict(0.01, 9.81 * float(gm.grade_at(ekf.x[0])) + rng.normal(0, 0.05), 0.05)
+        if k % 2 == 0:
+            ekf.update_speed(10.0 + rng.normal(0, 0.05), 0.05)
+        if k % 10 == 0:
+            ekf.update_theta(math.asin(gm.grade_at(100 + 0.1 * k)), 0.45, 0.005)
+    assert np.allclose(ekf.P, ekf.P.T, atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(ekf.P) > 0)
+
+
+def test_ekf_gates_an_outlier_and_counts_it() -> None:
+    ekf = GradeMapEKF(hilly_map(), EkfNoise(), 0.0, 10.0, False, False, False)
+    for _ in range(50):
+        ekf.predict(0.02, 9.81 * float(ekf.map.grade_at(ekf.x[0])), 0.05)
+        assert ekf.update_speed(10.0, 0.05).accepted
+    x_before = ekf.x.copy()
+    inn = ekf.update_speed(60.0, 0.05)  # a 50 m/s spike
+    assert not inn.accepted and inn.nis > ekf.gate
+    assert np.array_equal(ekf.x, x_before)
+    assert ekf.update_speed(60.0, 0.05, force=True).accepted  # gate recovery overrides

@@ -1,0 +1,129 @@
+"""Grade-profile matching: position fixes from the shape of the road (beyond the paper).
+
+The EKF's inclination update is a local, linearized use of the map: it sees one grade
+value at a time, and the same accelerometer and wheel information also reaches the filter
+through its process model and speed updates. Terrain-referenced navigation instead
+compares a whole stretch: the inclination measured over the last ``window_m`` of odometer
+distance is slid along the map, and the shift with the least squared difference is a
+position fix. Means are removed from both profiles, so an accelerometer bias or a
+smooth map error does not move the fix. Its variance comes from the least-squares fit
+(residual variance over the profile's slope energy), inflated for the residuals'
+correlation along the road; an ambiguous match (a second minimum almost as good) or a
+featureless stretch gives no fix at all. Pure numpy: arrays in, a fix out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from vehicle_stack.grade_map import GradeMap
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MatchConfig:
+    window_m: float = 400.0  # odometer distance compared with the map
+    spacing_m: float = 2.0  # resampling of both profiles
+    search_m: float = 40.0  # shifts tried either side of the current estimate (at least)
+    max_search_m: float = 500.0
+    step_m: float = 0.5
+    every_m: float = 50.0  # distance driven between fixes
+    min_grade_std: float = 0.01  # a flatter stretch gives no fix
+    ambiguity_ratio: float = 1.5  # second-best minimum must be this much worse
+    residual_corr_m: float = 50.0  # correlation length of the matching residuals
+
+
+@dataclass(frozen=True)
+class Fix:
+    shift_m: float  # add to the position estimate
+    std_m: float
+    residual_rad: float  # RMS residual of the match
+
+
+@dataclass
+class GradeProfileMatcher:
+    grade_map: GradeMap
+    config: MatchConfig = field(default_factory=MatchConfig)
+    _s: deque[float] = field(default_factory=deque, init=False)
+    _theta: deque[float] = field(default_factory=deque, init=False)
+    _last_fix_s: float = field(default=-math.inf, init=False)
+    rejected: Counter[str] = field(default_factory=Counter, init=False)
+
+    def add(self, s_odo: float, theta: float) -> None:
+        """An inclination sample at odometer distance s_odo (lag already removed)."""
+        if self._s and s_odo <= self._s[-1]:
+            return  # standing still or going back: nothing new along the road
+        self._s.append(s_odo)
+        self._theta.append(theta)
+        while self._s and self._s[0] < s_odo - self.config.window_m - 10.0:
+            self._s.popleft()
+            self._theta.popleft()
+
+    def reset(self) -> None:
+        self._s.clear()
+        self._theta.clear()
+
+    def due(self) -> bool:
+        c = self.config
+        return (
+            bool(self._s)
+            and self._s[-1] - self._last_fix_s >= c.every_m
+            and (self._s[-1] - self._s[0] >= c.window_m)
+        )
+
+    def match(self, s_odo_now: float, s_est_now: float, s_std: float = 0.0) -> Fix | None:
+        """Best shift of the estimate, given the odometer and estimated positions now and
+        the estimate's std (the search covers at least 4 of them)."""
+        c = self.config
+        self._last_fix_s = self._s[-1]
+        s_buf = np.fromiter(self._s, float)
+        th_buf = np.fromiter(self._theta, float)
+        grid = np.arange(s_buf[-1] - c.window_m, s_buf[-1] + 1e-9, c.spacing_m)
+        measured = np.interp(grid, s_buf, th_buf)
+        measured -= measured.mean()
+        search = min(max(c.search_m, 4.0 * s_std), c.max_search_m)
+        shifts = np.arange(-search, search + 1e-9, c.step_m)
+        offset = s_est_now - s_odo_now
+        where = grid[None, :] + offset + shifts[:, None]
+        if where.min() < self.grade_map.s_min or where.max() > self.grade_map.s_max:
+            return None
+        profile = np.arcsin(np.asarray(self.grade_map.grade_at(where)))
+        profile -= profile.mean(axis=1, keepdims=True)
+        if float(profile.std(axis=1).mean()) < c.min_grade_std:
+            self.rejected["featureless"] += 1
+            return None
+        ssd = ((profile - measured[None, :]) ** 2).sum(axis=1)
+        k = int(np.argmin(ssd))
+        if k == 0 or k == shifts.size - 1:
+            self.rejected["edge"] += 1
+            return None  # the minimum is at the edge of the search: not found
+        # ambiguity: the best value outside the main valley around k
+        lo, hi = k, k
+        while lo > 0 and ssd[lo - 1] >= ssd[lo]:
+            lo -= 1
+        while hi < ssd.size - 1 and ssd[hi + 1] >= ssd[hi]:
+            hi += 1
+        outside = np.concatenate([ssd[:lo], ssd[hi + 1 :]])
+        if outside.size and outside.min() < c.ambiguity_ratio * ssd[k]:
+            self.rejected["ambiguous"] += 1
+            return None
+        # sub-step minimum from the parabola through k-1, k, k+1
+        a, b, d = ssd[k - 1], ssd[k], ssd[k + 1]
+        denom = a - 2.0 * b + d
+        frac = 0.5 * (a - d) / denom if denom > 0 else 0.0
+        shift = float(shifts[k] + frac * c.step_m)
+        n = grid.size
+        resid_var = float(ssd[k]) / max(n - 2, 1)
+        slope = np.gradient(profile[k], c.spacing_m)
+        info = float(slope @ slope)
+        if info <= 0.0:
+            return None
+        n_eff = max(c.window_m / c.residual_corr_m, 1.0)
+        var = resid_var / info * (n / n_eff)
+        return Fix(shift, math.sqrt(var), math.sqrt(resid_var))
