@@ -122,3 +122,41 @@ def test_ekf_gates_an_outlier_and_counts_it() -> None:
     assert not inn.accepted and inn.nis > ekf.gate
     assert np.array_equal(ekf.x, x_before)
     assert ekf.update_speed(60.0, 0.05, force=True).accepted  # gate recovery overrides
+
+
+def test_profile_matcher_accounts_for_the_odometer_scale() -> None:
+    gm = hilly_map()
+    eps = 0.01  # the odometer reads 1 % long
+    fixes: dict[float, list[float]] = {0.0: [], eps: []}
+    for assumed in fixes:
+        matcher = GradeProfileMatcher(gm, MatchConfig(window_m=400.0, every_m=50.0))
+        for s_true in np.arange(500.0, 1400.0, 0.5):
+            s_odo = 100.0 + (1.0 + eps) * s_true
+            matcher.add(s_odo, math.asin(gm.grade_at(s_true)))
+            if matcher.due():
+                fix = matcher.match(s_odo, s_true, eps=assumed)  # the estimate is right
+                if fix is not None:
+                    fixes[assumed].append(fix.shift_m)
+    assert np.max(np.abs(fixes[eps])) < 0.3
+    # ignoring the scale, the fix is off by about eps * window / 2 = 2 m
+    assert np.mean(fixes[0.0]) > 1.0
+
+
+def test_odometry_filter_learns_the_scale_from_fixes() -> None:
+    from vehicle_stack.estimation.odometry_filter import OdometryFilter, OdometryNoise
+
+    rng = np.random.default_rng(6)
+    f = OdometryFilter(OdometryNoise(), 0.0)
+    eps_true, s_true = 0.005, 0.0
+    for k in range(1, 50001):  # 50 Hz, 10 m/s, 1000 s
+        s_true += 0.2
+        f.predict(0.2 * (1.0 + eps_true), 0.03, 0.02)
+        if k % 250 == 0:  # a fix every 50 m, 2 m std
+            f.update_position(s_true + rng.normal(0.0, 2.0) - f.x[0], 2.0)
+    assert f.eps == pytest.approx(eps_true, rel=0.1)
+    assert abs(f.x[0] - s_true) < 3.0 * math.sqrt(f.P[0, 0]) + 0.5
+    # and where nothing corrects it, the covariance grows honestly with distance
+    g = OdometryFilter(OdometryNoise(initial_eps_std=0.01), 0.0)
+    for _ in range(5000):
+        g.predict(1.0, 0.03, 0.1)
+    assert math.sqrt(g.P[0, 0]) == pytest.approx(0.01 * 5000.0, rel=0.05)

@@ -7,13 +7,18 @@ from pathlib import Path
 
 from vehicle_stack.estimation.ekf import EkfNoise
 from vehicle_stack.estimation.map_matching import MatchConfig
+from vehicle_stack.estimation.odometry_filter import OdometryNoise
 from vehicle_stack.tomlconf import from_dict, read_toml
 from vehicle_stack.vehicle import VehicleParams
+
+ESTIMATOR_KINDS = ("ekf", "map_odometry", "dead_reckoning")
 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    kind: str = "ekf"  # "ekf" (needs a grade map) or "dead_reckoning"
+    # "ekf": the paper's EKF (+ the extensions below); "map_odometry": odometry corrected
+    # by grade-profile matching; "dead_reckoning". The first two need a grade map.
+    kind: str = "ekf"
     s0_m: float = 0.0  # known position at the start (the paper's GPS-lost point)
     stale_after_s: float = 0.2  # an input older than this is stale
     max_predict_s: float = 1.0  # a gap longer than this is not integrated across
@@ -32,15 +37,17 @@ class EstimatorConfig:
     wheel_std_floor_mps: float = 0.005
     moving_mps: float = 1.0  # wheel noise is learned only above this speed
     gate_recovery: int = 10  # speed gated out this many times in a row: accept it anyway
+    gate_recovery_fixes: int = 3  # the same for position fixes
     theta_window: int = 300  # theta_m updates over which its noise is matched
     noise: EkfNoise = field(default_factory=EkfNoise)
     theta_updates: bool = True  # the paper's theta_m update of the EKF
     map_matching: bool = True  # position fixes from grade-profile matching
     matching: MatchConfig = field(default_factory=MatchConfig)
+    odometry: OdometryNoise = field(default_factory=OdometryNoise)
 
     def __post_init__(self) -> None:
-        if self.kind not in ("ekf", "dead_reckoning"):
-            raise ValueError(f"kind {self.kind!r} is not 'ekf' or 'dead_reckoning'")
+        if self.kind not in ESTIMATOR_KINDS:
+            raise ValueError(f"kind {self.kind!r} is not one of {', '.join(ESTIMATOR_KINDS)}")
         if self.theta_every < 1 or self.gate_recovery < 1 or self.theta_window < 1:
             raise ValueError("theta_every, gate_recovery and theta_window must be >= 1")
         _positive(self, "stale_after_s", "max_predict_s", "lowpass_cutoff_hz")

@@ -25,6 +25,7 @@ class EstimatorMode(IntEnum):
     DEAD_RECKONING = 1
     EKF = 2
     EKF_PREDICT_ONLY = 3
+    MAP_ODOMETRY = 4
 
 
 class StackState(IntEnum):

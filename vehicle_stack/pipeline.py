@@ -172,7 +172,7 @@ class Pipeline:
         if not m.valid or est.dead_reckoning.t is None:
             return
         self.dr_errors.add(est.dead_reckoning.position_at(m.t) - m.s_m)
-        if est.ekf is not None:
+        if est.map_aided:
             e = est.estimate(m.t)
             self.ekf_errors.add(e.s_m - m.s_m, e.p_ss)
 

@@ -18,6 +18,7 @@ from vehicle_stack.estimation.dead_reckoning import DeadReckoning
 from vehicle_stack.estimation.ekf import GradeMapEKF, Innovation
 from vehicle_stack.estimation.map_matching import Fix, GradeProfileMatcher
 from vehicle_stack.estimation.noise import WhiteNoiseMonitor
+from vehicle_stack.estimation.odometry_filter import OdometryFilter
 from vehicle_stack.estimation.preprocessing import InclinationMeter
 from vehicle_stack.grade_map import GradeMap
 from vehicle_stack.messages import Estimate, EstimatorMode
@@ -45,6 +46,7 @@ class Estimator:
     left_map: int = 0
     gate_recoveries: int = 0
     matcher: GradeProfileMatcher | None = field(default=None, init=False)
+    odo: OdometryFilter | None = field(default=None, init=False)
     last_fix: Fix | None = None
     accel_noise: WhiteNoiseMonitor = field(init=False)
     wheel_noise: WhiteNoiseMonitor = field(init=False)
@@ -62,7 +64,10 @@ class Estimator:
                 estimate_scale=cfg.estimate_scale,
                 estimate_grade_error=cfg.estimate_grade_error,
             )
-        if self.ekf is not None and self.grade_map is not None and cfg.map_matching:
+        if self.grade_map is not None and cfg.kind == "map_odometry":
+            self.odo = OdometryFilter(cfg.odometry, cfg.s0_m)
+        uses_map = self.ekf is not None or self.odo is not None
+        if uses_map and self.grade_map is not None and (cfg.map_matching or self.odo):
             self.matcher = GradeProfileMatcher(self.grade_map, cfg.matching)
         self.meter = InclinationMeter(cfg.lowpass_cutoff_hz, self.imu_rate_hz, self.wheel_rate_hz)
         self.accel_noise = WhiteNoiseMonitor(cfg.initial_accel_std_mps2, cfg.accel_std_floor_mps2)
@@ -71,6 +76,7 @@ class Estimator:
         self._theta_var = cfg.noise.grade_std**2  # per-sample theta variance (matched)
         self._theta_samples = 0
         self._speed_rejections = 0
+        self._fix_rejections = 0
 
     def _bias_correction(self, t: float) -> float:
         """The paper's calibrated bias b(t) = b0 + b1 t (only without the bias state)."""
@@ -123,9 +129,18 @@ class Estimator:
         dr = self.dead_reckoning
         if dr.t is not None and t - dr.t > self.config.max_predict_s:
             dr.t = None  # do not integrate across a gap in the wheel speeds
+        s_before, t_before = dr.s_m, dr.t
         dr.update(t, v_m)
         self.t_wheel = max(self.t_wheel, t)
         self.wheel_samples += 1
+        if self.odo is not None:
+            if t_before is not None and t > t_before:
+                self.odo.predict(dr.s_m - s_before, self.wheel_noise.std, t - t_before)
+            self.meter.speed(t, v_m)
+            theta = self.meter.theta
+            if theta is not None and self._theta_due(t, self.odo.x[0]):
+                self._match(theta, v_m)
+            return
         ekf = self.ekf
         if ekf is None:
             return
@@ -142,14 +157,7 @@ class Estimator:
         self._count("wheel_speed", inn)
         self.meter.speed(t, v_m)
         theta = self.meter.theta
-        if (
-            theta is not None
-            and not self.imu_stale(t)
-            and self.wheel_samples % self.config.theta_every == 0
-        ):
-            if self.grade_map is not None and not self.grade_map.contains(ekf.x[0]):
-                self.left_map += 1
-                return
+        if theta is not None and self._theta_due(t, ekf.x[0]):
             self._match(theta, v_m)
             if not self.config.theta_updates:
                 return
@@ -162,19 +170,34 @@ class Estimator:
             )
             self._count("theta", inn)
 
+    def _theta_due(self, t: float, s: float) -> bool:
+        """An inclination sample is taken now (IMU fresh, every theta_every-th wheel
+        sample, on the map; leaving the map is counted, not a crash)."""
+        if self.imu_stale(t) or self.wheel_samples % self.config.theta_every:
+            return False
+        if self.grade_map is not None and not self.grade_map.contains(s):
+            self.left_map += 1
+            return False
+        return True
+
     def _match(self, theta: float, v_m: float) -> None:
-        """Feed the profile matcher; apply its fix as a position update when one is due."""
-        if self.matcher is None or self.ekf is None:
+        """Feed the profile matcher; apply its fix as a position update when one is due.
+
+        Fixes are gated like any measurement; after ``gate_recovery_fixes`` rejected in a
+        row the next one is taken anyway (the filter, not the map, is then wrong)."""
+        filt = self.ekf if self.ekf is not None else self.odo
+        if self.matcher is None or filt is None:
             return
         odo = self.dead_reckoning.s_m
         self.matcher.add(odo - v_m * self.meter.delay_s, theta)
         if self.matcher.due():
-            fix = self.matcher.match(
-                odo, float(self.ekf.x[0]), math.sqrt(max(self.ekf.P[0, 0], 0.0))
-            )
+            s_std = math.sqrt(max(filt.P[0, 0], 0.0))
+            fix = self.matcher.match(odo, float(filt.x[0]), s_std, filt.eps)
             if fix is not None:
                 self.last_fix = fix
-                inn = self.ekf.update_position(fix.shift_m, fix.std_m, force=True)
+                force = self._fix_rejections >= self.config.gate_recovery_fixes
+                inn = filt.update_position(fix.shift_m, fix.std_m, force)
+                self._fix_rejections = 0 if inn.accepted else self._fix_rejections + 1
                 self._count("position_fix", inn)
 
     def _theta_std(self, theta: float, sensor_std: float) -> float:
@@ -196,7 +219,14 @@ class Estimator:
         if not inn.accepted:
             self.gated[name] += 1
 
+    @property
+    def map_aided(self) -> bool:
+        """A map-aided estimate (EKF or map odometry) is running beside dead reckoning."""
+        return self.ekf is not None or self.odo is not None
+
     def mode(self, t: float) -> EstimatorMode:
+        if self.odo is not None:
+            return EstimatorMode.MAP_ODOMETRY
         if self.ekf is None:
             return EstimatorMode.DEAD_RECKONING
         if self.wheels_stale(t):
@@ -205,6 +235,19 @@ class Estimator:
 
     def estimate(self, t: float) -> Estimate:
         """The state extrapolated to t (no change to the filter)."""
+        if self.odo is not None and self.dead_reckoning.t is not None:
+            v = self.dead_reckoning.v_mps / (1.0 + self.odo.eps)
+            dt = max(t - self.dead_reckoning.t, 0.0)
+            var_v = self.wheel_noise.std**2
+            return Estimate(
+                t,
+                float(self.odo.x[0]) + v * dt,
+                v,
+                float(self.odo.P[0, 0]) + var_v * dt * dt,
+                math.nan,
+                var_v,
+                self.mode(t),
+            )
         if self.ekf is None or self.t is None:
             dr = self.dead_reckoning
             return Estimate(

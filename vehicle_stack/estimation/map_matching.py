@@ -77,9 +77,13 @@ class GradeProfileMatcher:
             and (self._s[-1] - self._s[0] >= c.window_m)
         )
 
-    def match(self, s_odo_now: float, s_est_now: float, s_std: float = 0.0) -> Fix | None:
-        """Best shift of the estimate, given the odometer and estimated positions now and
-        the estimate's std (the search covers at least 4 of them)."""
+    def match(
+        self, s_odo_now: float, s_est_now: float, s_std: float = 0.0, eps: float = 0.0
+    ) -> Fix | None:
+        """Best shift of the estimate, given the odometer and estimated positions now, the
+        estimate's std (the search covers at least 4 of them) and the odometer's scale
+        error eps (odometer distance = (1 + eps) road distance): over a 400 m window a
+        0.5 % scale error would otherwise move the fix by a metre."""
         c = self.config
         self._last_fix_s = self._s[-1]
         s_buf = np.fromiter(self._s, float)
@@ -89,8 +93,8 @@ class GradeProfileMatcher:
         measured -= measured.mean()
         search = min(max(c.search_m, 4.0 * s_std), c.max_search_m)
         shifts = np.arange(-search, search + 1e-9, c.step_m)
-        offset = s_est_now - s_odo_now
-        where = grid[None, :] + offset + shifts[:, None]
+        road = s_est_now - (s_odo_now - grid) / (1.0 + eps)
+        where = road[None, :] + shifts[:, None]
         if where.min() < self.grade_map.s_min or where.max() > self.grade_map.s_max:
             return None
         profile = np.arcsin(np.asarray(self.grade_map.grade_at(where)))
@@ -120,7 +124,7 @@ class GradeProfileMatcher:
         shift = float(shifts[k] + frac * c.step_m)
         n = grid.size
         resid_var = float(ssd[k]) / max(n - 2, 1)
-        slope = np.gradient(profile[k], c.spacing_m)
+        slope = np.gradient(profile[k], c.spacing_m / (1.0 + eps))
         info = float(slope @ slope)
         if info <= 0.0:
             return None

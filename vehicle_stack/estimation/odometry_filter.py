@@ -1,0 +1,73 @@
+"""Odometry + map-matching filter: state [s, eps] (beyond the paper).
+
+The wheels give the distance driven up to their scale error eps (v_m = (1 + eps) v); the
+grade-profile matcher gives position fixes. A Kalman filter over [s, eps] drives the
+odometer and corrects it with the fixes, so the scale error is learned from the map
+alone. Unlike the paper's EKF, the accelerometer is not in the process model: learning a
+0.5 % scale error from accelerometer integration needs the map's grade far better than
+elevation data give it (a 0.5 % grade error over one 10 s acceleration is already a 4 %
+error in the speed gained), so here it only feeds the inclination profile. The
+covariance grows honestly with distance where the road is flat and nothing corrects it.
+
+Process, per wheel-speed sample (ds_m the trapezoid distance of the wheel speeds):
+    s' = s + ds_m / (1 + eps),   eps' = eps + w_eps
+Measurement: a position fix, s_true = s + shift.
+Pure numpy, Joseph-form updates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicle_stack.estimation.ekf import CHI2_1DOF_999, Innovation
+
+
+@dataclass(frozen=True)
+class OdometryNoise:
+    initial_s_std_m: float = 0.5
+    initial_eps_std: float = 0.01  # tires: +-1 % is a worn or under-inflated tire
+    eps_rw_per_sqrt_m: float = 1e-6  # slow change of the scale (pressure, temperature)
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not value >= 0.0:
+                raise ValueError(f"{name} must be >= 0")
+
+
+class OdometryFilter:
+    n = 2
+
+    def __init__(self, noise: OdometryNoise, s0_m: float) -> None:
+        self.noise = noise
+        self.x = np.array([s0_m, 0.0])
+        self.P = np.diag([noise.initial_s_std_m**2, noise.initial_eps_std**2])
+
+    @property
+    def eps(self) -> float:
+        return float(self.x[1])
+
+    def predict(self, ds_m: float, wheel_std: float, dt: float) -> None:
+        """Drive the odometer distance ds_m (wheel noise wheel_std over dt seconds)."""
+        if ds_m <= 0.0 and dt <= 0.0:
+            return
+        eps = self.x[1]
+        F = np.array([[1.0, -ds_m / (1.0 + eps) ** 2], [0.0, 1.0]])
+        self.x[0] += ds_m / (1.0 + eps)
+        Q = np.diag([(wheel_std * dt) ** 2, self.noise.eps_rw_per_sqrt_m**2 * abs(ds_m)])
+        self.P = F @ self.P @ F.T + Q
+
+    def update_position(self, shift_m: float, std_m: float, force: bool = False) -> Innovation:
+        """A position fix: the true s is the estimate plus shift_m (std std_m)."""
+        H = np.array([1.0, 0.0])
+        PHt = self.P @ H
+        s_var = float(H @ PHt) + std_m**2
+        nis = shift_m**2 / s_var
+        if nis > CHI2_1DOF_999 and not force:
+            return Innovation(shift_m, s_var, nis, False)
+        K = PHt / s_var
+        self.x = self.x + K * shift_m
+        IKH = np.eye(2) - np.outer(K, H)
+        self.P = IKH @ self.P @ IKH.T + std_m**2 * np.outer(K, K)
+        return Innovation(shift_m, s_var, nis, True)
