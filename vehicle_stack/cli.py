@@ -82,7 +82,7 @@ def _print_demo_table(r: dict[str, Any]) -> None:
             f"{r['frames']} ({r['frames_used']} / {sum(r['frames_rejected'].values())})",
         ),
         ("drive duration", f"{r['duration_s']:.1f} s"),
-        ("EKF position RMSE / final", _errors(ekf)),
+        (f"{r['estimator']} RMSE / final", _errors(ekf)),
         ("dead reckoning RMSE / final", _errors(dr)),
         ("commands", f"{c['commands']}  modes {c['modes']}"),
         ("MPC solve p50 / p99", f"{c['solve_us_p50']:.0f} us / {c['solve_us_p99']:.0f} us"),
@@ -109,6 +109,22 @@ def _cmd_map_build(args: argparse.Namespace) -> dict[str, Any]:
         "grade_max": float(np.max(gm.grade)),
         "out": args.out,
     }
+
+
+def _cmd_plan(args: argparse.Namespace) -> dict[str, Any]:
+    from vehicle_stack.planner import run_plan
+
+    return run_plan(args.route, args.gamma, Path(args.out), args.map, args.ds, args.dv, args.inputs)
+
+
+def _cmd_experiment(args: argparse.Namespace) -> dict[str, Any] | None:
+    from vehicle_stack.experiments import render_experiment, run_experiment
+
+    result = run_experiment(args.name, Path(args.out), args.runs)
+    if args.json:
+        return result
+    print(render_experiment(args.name, result))
+    return None
 
 
 def _add_replay_options(p: argparse.ArgumentParser) -> None:
@@ -155,6 +171,26 @@ def build_parser() -> argparse.ArgumentParser:
     pb.add_argument("--smoothing", type=float, default=50.0, help="altitude smoothing window, m")
     pb.add_argument("--json", action="store_true")
     pb.set_defaults(func=_cmd_map_build)
+
+    from vehicle_stack.experiments import DEFAULT_OUT, EXPERIMENTS
+
+    p = sub.add_parser("plan", help="energy-optimal v_ref(s) by dynamic programming")
+    p.add_argument("--route", required=True, help="route CSV, or a bundled route name")
+    p.add_argument("--map", help="grade map CSV (default: the route's grade column)")
+    p.add_argument("--gamma", type=float, required=True, help="weight of (v - v_max)^2")
+    p.add_argument("--out", required=True, help="plan CSV to write")
+    p.add_argument("--ds", type=float, default=10.0, help="stage length, m (default 10)")
+    p.add_argument("--dv", type=float, default=0.1, help="speed grid step, m/s (default 0.1)")
+    p.add_argument("--inputs", type=int, default=61, help="input grid size (default 61)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_plan)
+
+    p = sub.add_parser("experiment", help="reproduce one of the paper's results")
+    p.add_argument("name", choices=sorted(EXPERIMENTS), help="the experiment")
+    p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output dir (default {DEFAULT_OUT})")
+    p.add_argument("--runs", type=int, help="repeats, for experiments that have them")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_experiment)
     return parser
 
 

@@ -18,7 +18,7 @@ ESTIMATOR_KINDS = ("ekf", "map_odometry", "dead_reckoning")
 class EstimatorConfig:
     # "ekf": the paper's EKF (+ the extensions below); "map_odometry": odometry corrected
     # by grade-profile matching; "dead_reckoning". The first two need a grade map.
-    kind: str = "ekf"
+    kind: str = "map_odometry"
     s0_m: float = 0.0  # known position at the start (the paper's GPS-lost point)
     stale_after_s: float = 0.2  # an input older than this is stale
     max_predict_s: float = 1.0  # a gap longer than this is not integrated across

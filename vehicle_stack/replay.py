@@ -142,6 +142,7 @@ def run_replay(
         "duration_s": duration,
         "wall_s": wall,
         "realtime_factor": duration / wall if wall > 0 else 0.0,
+        "estimator": config.estimator.kind,
         "ekf": pipeline.ekf_errors.summary(),
         "dead_reckoning": pipeline.dr_errors.summary(),
         "control": {

@@ -7,9 +7,12 @@ compares a whole stretch: the inclination measured over the last ``window_m`` of
 distance is slid along the map, and the shift with the least squared difference is a
 position fix. Means are removed from both profiles, so an accelerometer bias or a
 smooth map error does not move the fix. Its variance comes from the least-squares fit
-(residual variance over the profile's slope energy), inflated for the residuals'
-correlation along the road; an ambiguous match (a second minimum almost as good) or a
-featureless stretch gives no fix at all. Pure numpy: arrays in, a fix out.
+(residual variance over the profile's slope energy), inflated by n / n_eff for the
+residuals' own correlation along the road (a map error is smooth over hundreds of
+metres: 200 residuals may be worth a handful of independent ones), and never below
+what the map's stated accuracy allows. An ambiguous match (a second minimum almost as
+good), a minimum at the edge of the search or a featureless stretch gives no fix at all.
+Pure numpy: arrays in, a fix out.
 """
 
 from __future__ import annotations
@@ -28,15 +31,16 @@ Array = npt.NDArray[np.float64]
 
 @dataclass(frozen=True)
 class MatchConfig:
-    window_m: float = 400.0  # odometer distance compared with the map
+    window_m: float = 800.0  # odometer distance compared with the map
     spacing_m: float = 2.0  # resampling of both profiles
     search_m: float = 40.0  # shifts tried either side of the current estimate (at least)
     max_search_m: float = 500.0
     step_m: float = 0.5
-    every_m: float = 50.0  # distance driven between fixes
+    every_m: float = 200.0  # distance driven between fixes
     min_grade_std: float = 0.01  # a flatter stretch gives no fix
     ambiguity_ratio: float = 1.5  # second-best minimum must be this much worse
-    residual_corr_m: float = 50.0  # correlation length of the matching residuals
+    map_grade_std: float = 0.008  # the map's grade error (2 m RMSE elevation data)
+    map_error_corr_m: float = 150.0  # and its correlation length along the road
 
 
 @dataclass(frozen=True)
@@ -128,6 +132,25 @@ class GradeProfileMatcher:
         info = float(slope @ slope)
         if info <= 0.0:
             return None
-        n_eff = max(c.window_m / c.residual_corr_m, 1.0)
-        var = resid_var / info * (n / n_eff)
+        var = resid_var / info * _correlation_factor(profile[k] - measured)
+        # never below what the map's own error allows: a grade error of std sigma_p,
+        # correlated over L, moves a least-squares shift by sigma_p^2 L / (ds sum p'^2)
+        map_var = c.map_grade_std**2 * c.map_error_corr_m / (c.spacing_m * info)
+        var = max(var, map_var)
         return Fix(shift, math.sqrt(var), math.sqrt(resid_var))
+
+
+def _correlation_factor(residual: Array) -> float:
+    """n / n_eff of a residual sequence: 1 + 2 sum of its autocorrelations up to the
+    first lag where they turn negative (the usual truncated estimate)."""
+    r = residual - residual.mean()
+    power = float(r @ r)
+    if power <= 0.0:
+        return 1.0
+    total = 1.0
+    for lag in range(1, r.size // 2):
+        rho = float(r[:-lag] @ r[lag:]) / power
+        if rho <= 0.0:
+            break
+        total += 2.0 * rho
+    return total
