@@ -1,0 +1,40 @@
+"""Reproductions of the paper's results: ``vehicle-stack experiment NAME``.
+
+An experiment is a ``run(out_dir, runs) -> dict`` (its JSON, with ``rows`` as in the
+paper's table) and a ``render(result) -> str`` (the table printed without ``--json``).
+Register new ones in ``EXPERIMENTS``; the modules are imported only when run.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+DEFAULT_OUT = Path("out/experiments")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    module: str  # vehicle_stack.experiments.<module> with run() and render()
+    summary: str
+
+
+EXPERIMENTS: dict[str, Experiment] = {
+    "paper-planner": Experiment(
+        "paper_planner", "DP Results table: traffic flow vs optimal (gamma = 10, 0.1), Pareto"
+    ),
+}
+
+
+def run_experiment(name: str, out_dir: Path, runs: int | None = None) -> dict[str, Any]:
+    mod = importlib.import_module(f"vehicle_stack.experiments.{EXPERIMENTS[name].module}")
+    result: dict[str, Any] = mod.run(out_dir, runs)
+    return result
+
+
+def render_experiment(name: str, result: dict[str, Any]) -> str:
+    mod = importlib.import_module(f"vehicle_stack.experiments.{EXPERIMENTS[name].module}")
+    text: str = mod.render(result)
+    return text

@@ -1,0 +1,261 @@
+"""``experiment paper-planner``: the paper's DP Results table on the bundled urban route.
+
+Rows as in the paper's table (traffic flow, optimal at gamma = 10 and 0.1, improvements
+in %), the acceptance checks of issue 5, a gamma sweep and two PNGs in the output
+directory: the Pareto front (energy against trip time) and the speed profiles.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from vehicle_stack.errors import InputError
+from vehicle_stack.planner import DEFAULT_ROUTE, load_inputs
+from vehicle_stack.planning import dp
+
+NAME = "paper-planner"
+GAMMAS = (10.0, 0.1)
+SWEEP = (0.1, 0.3, 1.0, 3.0, 10.0, 20.0, 30.0, 50.0, 100.0, 300.0, 1000.0, 3000.0)
+# the paper's DP Results table: traffic flow, gamma = 10, gamma = 0.1 (kWh, min)
+PAPER = {None: (0.9, 20.4), 10.0: (0.47, 25.7), 0.1: (0.40, 31.4)}
+PAPER_IMPROVEMENT = {10.0: (47.8, -26.0), 0.1: (55.5, -53.9)}  # energy %, trip time %
+GAMMA_UNITS = "cost per metre v_kmh * u_p[N] + gamma * (v_kmh - v_max_kmh)^2 (v in km/h, u in N)"
+
+
+def _point(p: dp.Profile, base: dp.Profile) -> dict[str, float]:
+    return {
+        "energy_kwh": p.energy_kwh,
+        "trip_time_min": p.trip_time_s / 60.0,
+        "energy_saving_pct": 100.0 * (1.0 - p.energy_kwh / base.energy_kwh),
+        "trip_time_increase_pct": 100.0 * (p.trip_time_s / base.trip_time_s - 1.0),
+    }
+
+
+def _interp_gamma(sweep: list[dict[str, Any]], time_pct: float) -> dict[str, float] | None:
+    """gamma (log-linear) and saving where the sweep's trip-time increase is ``time_pct``."""
+    pts = sorted(sweep, key=lambda r: r["trip_time_increase_pct"])
+    for lo, hi in itertools.pairwise(pts):
+        t0, t1 = lo["trip_time_increase_pct"], hi["trip_time_increase_pct"]
+        if t0 <= time_pct <= t1 and t1 > t0:
+            w = (time_pct - t0) / (t1 - t0)
+            g = math.exp((1 - w) * math.log(lo["gamma"]) + w * math.log(hi["gamma"]))
+            e = (1 - w) * lo["energy_saving_pct"] + w * hi["energy_saving_pct"]
+            return {"trip_time_increase_pct": time_pct, "gamma": g, "energy_saving_pct": e}
+    return None
+
+
+def run(out_dir: Path, runs: int | None = None, route: str = DEFAULT_ROUTE) -> dict[str, Any]:
+    del runs  # deterministic: one run
+    inputs = load_inputs(route)
+    grid = dp.stage_grid(inputs.route, None, inputs.grade_map)
+    base = dp.traffic_flow_profile(grid)
+    results: dict[float, dp.DPResult] = {}
+    solve_s: dict[str, float] = {}
+    for g in GAMMAS:
+        t0 = time.perf_counter()
+        results[g] = dp.solve(grid, g)
+        solve_s[f"{g:g}"] = time.perf_counter() - t0
+    rows: list[dict[str, Any]] = [
+        {
+            "profile": "traffic flow",
+            "gamma": None,
+            "energy_kwh": base.energy_kwh,
+            "trip_time_min": base.trip_time_s / 60.0,
+            "paper_energy_kwh": PAPER[None][0],
+            "paper_trip_time_min": PAPER[None][1],
+        }
+    ]
+    for g in GAMMAS:
+        p = results[g].profile
+        rows.append(
+            {
+                "profile": "optimal",
+                "gamma": g,
+                "energy_kwh": p.energy_kwh,
+                "trip_time_min": p.trip_time_s / 60.0,
+                "paper_energy_kwh": PAPER[g][0],
+                "paper_trip_time_min": PAPER[g][1],
+            }
+        )
+    for g in GAMMAS:
+        pt = _point(results[g].profile, base)
+        rows.append(
+            {
+                "profile": "improvement",
+                "gamma": g,
+                "energy_pct": pt["energy_saving_pct"],
+                "trip_time_pct": -pt["trip_time_increase_pct"],
+                "paper_energy_pct": PAPER_IMPROVEMENT[g][0],
+                "paper_trip_time_pct": PAPER_IMPROVEMENT[g][1],
+            }
+        )
+    sweep = []
+    for g in SWEEP:
+        res = results[g] if g in results else dp.solve(grid, g)
+        sweep.append({"gamma": g, **_point(res.profile, base)})
+    p10, p01 = (_point(results[g].profile, base) for g in GAMMAS)
+    acceptance = {
+        "gamma_10_saving_at_least_40_pct": p10["energy_saving_pct"] >= 40.0,
+        "gamma_10_time_increase_at_most_30_pct": p10["trip_time_increase_pct"] <= 30.0,
+        "gamma_0.1_saves_more_and_takes_longer": (
+            p01["energy_saving_pct"] > p10["energy_saving_pct"]
+            and p01["trip_time_increase_pct"] > p10["trip_time_increase_pct"]
+        ),
+        "bounds_hold": all(dp.bounds_hold(grid, r.plan.v_ref_mps) for r in results.values()),
+    }
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out_dir}: cannot create ({exc.strerror or exc})") from None
+    plans = {}
+    for g in GAMMAS:
+        path = out_dir / f"{NAME}_plan_gamma{g:g}.csv"
+        results[g].plan.save_csv(path)
+        plans[f"{g:g}"] = str(path)
+    pareto = out_dir / f"{NAME}_pareto.png"
+    profiles = out_dir / f"{NAME}_profiles.png"
+    _plot_pareto(pareto, sweep, base)
+    _plot_profiles(profiles, grid, base, results)
+    result = {
+        "experiment": NAME,
+        "route": str(inputs.route_path),
+        "length_m": float(grid.s_m[-1] - grid.s_m[0]),
+        "gamma_units": GAMMA_UNITS,
+        "power_billed_at": "mean step speed (v + v_next) / 2",
+        "rows": rows,
+        "acceptance": acceptance,
+        "paper_time_increase_at": _interp_gamma(sweep, -PAPER_IMPROVEMENT[10.0][1]),
+        "sweep": sweep,
+        "solve_s": solve_s,
+        "pareto_png": str(pareto),
+        "profiles_png": str(profiles),
+        "plans": plans,
+    }
+    (out_dir / f"{NAME}.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+def render(result: dict[str, Any]) -> str:
+    """The paper's table, ours beside the paper's values."""
+    lines = [
+        f"{'velocity profile':<26} {'energy [kWh]':>13} {'paper':>6}   "
+        f"{'trip time [min]':>15} {'paper':>6}"
+    ]
+    for r in result["rows"]:
+        label = r["profile"] if r["gamma"] is None else f"{r['profile']} (gamma={r['gamma']:g})"
+        if r["profile"] == "improvement":
+            label = f"improvement [%] (gamma={r['gamma']:g})"
+            lines.append(
+                f"{label:<26} {r['energy_pct']:>12.1f}% {r['paper_energy_pct']:>5.1f}%   "
+                f"{r['trip_time_pct']:>14.1f}% {r['paper_trip_time_pct']:>5.1f}%"
+            )
+        else:
+            lines.append(
+                f"{label:<26} {r['energy_kwh']:>13.3f} {r['paper_energy_kwh']:>6.2f}   "
+                f"{r['trip_time_min']:>15.1f} {r['paper_trip_time_min']:>6.1f}"
+            )
+    lines.append("")
+    for key, ok in result["acceptance"].items():
+        lines.append(f"{'ok  ' if ok else 'FAIL'} {key}")
+    paper_t = result["paper_time_increase_at"]
+    if paper_t:
+        lines.append(
+            f"the paper's +{paper_t['trip_time_increase_pct']:.1f} % trip time is reached at "
+            f"gamma = {paper_t['gamma']:.1f} here, saving {paper_t['energy_saving_pct']:.1f} %"
+        )
+    lines.append(f"pareto: {result['pareto_png']}")
+    lines.append(f"profiles: {result['profiles_png']}")
+    return "\n".join(lines)
+
+
+def _plot_pareto(path: Path, sweep: list[dict[str, Any]], base: dp.Profile) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 4.5))
+    FigureCanvasAgg(fig)
+    ax, rel = fig.subplots(1, 2)
+    t = [r["trip_time_min"] for r in sweep]
+    e = [r["energy_kwh"] for r in sweep]
+    ax.plot(t, e, "o-", color="tab:red", label="DP optimum (gamma sweep)")
+    for r in sweep:
+        ax.annotate(
+            f"{r['gamma']:g}",
+            (r["trip_time_min"], r["energy_kwh"]),
+            fontsize=7,
+            xytext=(3, 3),
+            textcoords="offset points",
+        )
+    ax.plot([base.trip_time_s / 60.0], [base.energy_kwh], "s", color="k", label="traffic flow")
+    ax.set_xlabel("trip time [min]")
+    ax.set_ylabel("traction energy [kWh]")
+    ax.set_title("bundled route")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    rel.plot(
+        [r["trip_time_increase_pct"] for r in sweep],
+        [r["energy_saving_pct"] for r in sweep],
+        "o-",
+        color="tab:red",
+        label="this route",
+    )
+    paper = list(PAPER_IMPROVEMENT.items())
+    rel.plot(
+        [-p[1][1] for p in paper],
+        [p[1][0] for p in paper],
+        "D",
+        color="tab:blue",
+        label="paper (its route)",
+    )
+    for g, (de, dt) in paper:
+        rel.annotate(
+            f"paper {g:g}", (-dt, de), fontsize=7, xytext=(3, -9), textcoords="offset points"
+        )
+    rel.axhline(40.0, color="0.6", lw=0.8, ls="--")
+    rel.axvline(30.0, color="0.6", lw=0.8, ls="--")
+    rel.set_xlabel("trip time increase [%]")
+    rel.set_ylabel("energy saving [%]")
+    rel.set_title("against the traffic-flow profile")
+    rel.grid(alpha=0.3)
+    rel.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def _plot_profiles(
+    path: Path, grid: dp.StageGrid, base: dp.Profile, results: dict[float, dp.DPResult]
+) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(12, 6))
+    FigureCanvasAgg(fig)
+    ax, axg = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    km = grid.s_m / 1000.0
+    kmh = 3.6
+    ax.fill_between(
+        km,
+        grid.v_lo_mps * kmh,
+        grid.v_hi_mps * kmh,
+        color="0.9",
+        step=None,
+        label="bounds (after give-way)",
+    )
+    ax.plot(km, grid.v_max_mps * kmh, color="k", lw=0.7, label="v_max (traffic flow)")
+    ax.plot(km, base.plan.v_ref_mps * kmh, color="tab:blue", lw=0.8, label="traffic-flow profile")
+    for (g, r), c in zip(results.items(), ("tab:red", "tab:purple"), strict=False):
+        ax.plot(km, r.plan.v_ref_mps * kmh, color=c, lw=1.0, label=f"optimal, gamma = {g:g}")
+    ax.set_ylabel("speed [km/h]")
+    ax.legend(fontsize=8, ncol=3)
+    ax.grid(alpha=0.3)
+    axg.plot(km, 100.0 * grid.grade, color="tab:green", lw=0.8)
+    axg.set_ylabel("grade [%]")
+    axg.set_xlabel("distance [km]")
+    axg.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
