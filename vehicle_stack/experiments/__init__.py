@@ -22,6 +22,9 @@ class Experiment:
 
 
 EXPERIMENTS: dict[str, Experiment] = {
+    "paper-localization": Experiment(
+        "paper_localization", "simulation table: position RMSE, velocity integration vs EKF"
+    ),
     "paper-planner": Experiment(
         "paper_planner", "DP Results table: traffic flow vs optimal (gamma = 10, 0.1), Pareto"
     ),

@@ -1,0 +1,81 @@
+"""``experiment paper-localization``: the paper's simulation table (Position RMSE).
+
+Ten runs (seeds 1..N) of the ``paper-sim`` scenario, each simulated to a CAN log and
+replayed through the stack; per run the RMSE of velocity integration (the paper's
+baseline), of the default map-aided estimator and of the paper's EKF ([s, v] with
+theta_m, ``estimator.kind = "ekf"``). Paper: 0.83 m vs 0.14 m on average.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from vehicle_stack.config import Config, EstimatorConfig
+from vehicle_stack.errors import InputError
+from vehicle_stack.replay import resolve_inputs, run_replay
+from vehicle_stack.sim.export import simulate_to_log
+
+NAME = "paper-localization"
+PAPER_MEAN = {"rmse_vi_m": 0.83, "rmse_ekf_m": 0.14}
+
+
+def run(out_dir: Path, runs: int | None) -> dict[str, Any]:
+    n = 10 if runs is None else runs
+    if n < 1:
+        raise InputError("--runs must be >= 1")
+    out_dir = out_dir / NAME
+    out_dir.mkdir(parents=True, exist_ok=True)
+    default = Config()
+    paper = Config(estimator=EstimatorConfig(kind="ekf", map_matching=False))
+    rows = []
+    for seed in range(1, n + 1):
+        log = out_dir / f"paper-sim-{seed}.log"
+        simulate_to_log("paper-sim", seed, log)
+        ours = run_replay(resolve_inputs(log, default), default)
+        theirs = run_replay(resolve_inputs(log, paper), paper)
+        rows.append(
+            {
+                "run": seed,
+                "rmse_vi_m": ours["dead_reckoning"]["rmse_m"],
+                "rmse_ekf_m": ours["ekf"]["rmse_m"],
+                "rmse_paper_ekf_m": theirs["ekf"]["rmse_m"],
+                "final_vi_m": ours["dead_reckoning"]["final_error_m"],
+                "final_ekf_m": ours["ekf"]["final_error_m"],
+            }
+        )
+
+    def mean(key: str) -> float:
+        return sum(r[key] for r in rows) / len(rows)
+
+    return {
+        "experiment": NAME,
+        "scenario": "paper-sim",
+        "estimator": default.estimator.kind,
+        "rows": rows,
+        "mean_rmse_vi_m": mean("rmse_vi_m"),
+        "mean_rmse_ekf_m": mean("rmse_ekf_m"),
+        "mean_rmse_paper_ekf_m": mean("rmse_paper_ekf_m"),
+        "paper": PAPER_MEAN,
+        "logs": str(out_dir),
+    }
+
+
+def render(result: dict[str, Any]) -> str:
+    lines = [
+        f"Position RMSE [m] on paper-sim ({result['estimator']} is the stack's estimator)",
+        f"{'run':>4} {'velocity integration':>21} {result['estimator']:>14} {'paper EKF':>10}",
+    ]
+    for r in result["rows"]:
+        lines.append(
+            f"{r['run']:>4} {r['rmse_vi_m']:>21.2f} {r['rmse_ekf_m']:>14.2f} "
+            f"{r['rmse_paper_ekf_m']:>10.2f}"
+        )
+    lines.append(
+        f"{'mean':>4} {result['mean_rmse_vi_m']:>21.2f} {result['mean_rmse_ekf_m']:>14.2f} "
+        f"{result['mean_rmse_paper_ekf_m']:>10.2f}"
+    )
+    lines.append(
+        f"paper: velocity integration {PAPER_MEAN['rmse_vi_m']} m, EKF {PAPER_MEAN['rmse_ekf_m']} m"
+    )
+    return "\n".join(lines)
