@@ -272,5 +272,5 @@ def test_rx_timeouts_from_the_dbc_cycle_times(codec: Codec) -> None:
         {"VS_WHEEL_SPEEDS": 0.02, "VS_IMU": 0.01, "VS_REF_POSITION": 0.1}
     )
     for rx in codec.rx.values():
-        assert rx.counter_modulo == 16
+        assert rx.counter is not None and rx.counter.modulo == 16
         assert rx.timeout_s == pytest.approx(5.0 * rx.period_s)

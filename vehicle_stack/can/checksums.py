@@ -1,15 +1,17 @@
 """Checksum schemes of the buses the stack reads and writes.
 
-Each scheme computes the value the checksum signal must carry for a frame. The stack's
-own scheme is written out here (a 256-entry CRC table is shorter than a dependency);
-the vehicle schemes follow the algorithms in opendbc (see ``dbc/profiles/README.md``).
+Each scheme computes the value the checksum field must carry for a frame, from the frame
+id, its data, and the bit masks of its checksum and counter fields. The stack's own
+scheme is written out here (a 256-entry CRC table is shorter than a dependency); the
+vehicle schemes follow the algorithms of opendbc's safety code (dbc/opendbc/README.md),
+checked against real frames in the tests.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-ChecksumFn = Callable[[int, bytes], int]
+ChecksumFn = Callable[[int, bytes, bytes, bytes], int]
 
 
 def _crc8_table(poly: int) -> tuple[int, ...]:
@@ -25,7 +27,9 @@ def _crc8_table(poly: int) -> tuple[int, ...]:
 _CRC8_SAE_J1850 = _crc8_table(0x1D)
 
 
-def vs_crc8(frame_id: int, data: bytes) -> int:
+def vs_crc8(
+    frame_id: int, data: bytes, checksum_mask: bytes = b"", counter_mask: bytes = b""
+) -> int:
     """The stack's own scheme: CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xorout 0xFF).
 
     Covers the frame id (two bytes, little endian, so a frame read under the wrong id
@@ -37,8 +41,39 @@ def vs_crc8(frame_id: int, data: bytes) -> int:
     return crc ^ 0xFF
 
 
+def toyota_sum(frame_id: int, data: bytes, checksum_mask: bytes, counter_mask: bytes) -> int:
+    """Toyota: (length + the id's bytes + every data byte but the last) & 0xFF."""
+    total = len(data)
+    addr = frame_id
+    while addr:
+        total += addr & 0xFF
+        addr >>= 8
+    return (total + sum(data[:-1])) & 0xFF
+
+
+def hyundai_nibble(frame_id: int, data: bytes, checksum_mask: bytes, counter_mask: bytes) -> int:
+    """Hyundai EMS16 / SCC12 style: (16 - sum of all nibbles, checksum bits zeroed) % 16."""
+    total = 0
+    for b, m in zip(data, checksum_mask, strict=True):
+        b &= ~m & 0xFF
+        total += (b & 0xF) + (b >> 4)
+    return (16 - total % 16) % 16
+
+
+def hyundai_whl_spd11(frame_id: int, data: bytes, checksum_mask: bytes, counter_mask: bytes) -> int:
+    """Hyundai WHL_SPD11: popcount of every bit outside the counter and checksum fields,
+    XOR 9, & 0xF."""
+    bits = 0
+    for b, cm, km in zip(data, checksum_mask, counter_mask, strict=True):
+        bits += bin(b & ~(cm | km) & 0xFF).count("1")
+    return (bits ^ 9) & 0xF
+
+
 SCHEMES: dict[str, ChecksumFn] = {
     "vs_crc8": vs_crc8,
+    "toyota_sum": toyota_sum,
+    "hyundai_nibble": hyundai_nibble,
+    "hyundai_whl_spd11": hyundai_whl_spd11,
 }
 
 

@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import can
 import cantools
 import cantools.database
 
 from vehicle_stack.can.checksums import ChecksumFn, scheme
+from vehicle_stack.can.dbc_loader import load_dbc
+from vehicle_stack.can.fields import SplitField
 from vehicle_stack.can.profile import MessageChecks, Profile
 from vehicle_stack.errors import InputError
 from vehicle_stack.messages import Acceleration, Measurement, ReferencePosition, WheelSpeeds
@@ -21,19 +22,6 @@ from vehicle_stack.messages import Acceleration, Measurement, ReferencePosition,
 ROLE_WHEEL_SPEEDS = "wheel_speeds"
 ROLE_ACCELERATION = "acceleration"
 ROLE_REFERENCE = "reference"
-
-
-def load_dbc(path: Path) -> cantools.database.can.Database:
-    """Load a DBC in strict mode; failure is an InputError naming the file."""
-    try:
-        db = cantools.database.load_file(str(path), strict=True)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such DBC file") from None
-    except Exception as exc:  # cantools raises several parser error types
-        raise InputError(f"{path}: cannot load DBC: {exc}") from None
-    if not isinstance(db, cantools.database.can.Database):
-        raise InputError(f"{path}: not a CAN database")
-    return db
 
 
 @dataclass(frozen=True)
@@ -46,10 +34,11 @@ class RxMessage:
     length: int
     roles: tuple[str, ...]
     dbc_message: cantools.database.can.Message
-    counter: str | None
-    counter_modulo: int
-    checksum: str | None
+    counter: SplitField | None
+    checksum: SplitField | None
     checksum_fn: ChecksumFn | None
+    valid: tuple[tuple[str, int], ...]
+    invalid: tuple[tuple[str, float], ...]
     period_s: float | None
     timeout_s: float | None
 
@@ -78,6 +67,8 @@ class Codec:
         if profile.reference is not None:
             roles.setdefault(profile.reference.message, []).append(ROLE_REFERENCE)
         self.rx: dict[tuple[int, bool], RxMessage] = {}
+        for name in self._checks:
+            roles.setdefault(name, [])
         for name, msg_roles in roles.items():
             rx = self._rx_message(name, tuple(msg_roles))
             self.rx[(rx.frame_id, rx.is_extended)] = rx
@@ -123,14 +114,21 @@ class Codec:
         if signal is not None and signal not in {s.name for s in msg.signals}:
             raise InputError(f"{self.profile.path}: {msg.name} has no signal {signal!r}")
 
+    def _field(
+        self, msg: cantools.database.can.Message, names: str | list[str] | None
+    ) -> SplitField | None:
+        if names is None:
+            return None
+        signals = (names,) if isinstance(names, str) else tuple(names)
+        for sig in signals:
+            self._signal_check(msg, sig)
+        return SplitField.of(msg, signals)
+
     def _rx_message(self, name: str, roles: tuple[str, ...]) -> RxMessage:
         msg = self._message(name)
         checks = self._checks.get(name, MessageChecks())
-        self._signal_check(msg, checks.counter)
-        self._signal_check(msg, checks.checksum)
-        counter_modulo = 0
-        if checks.counter is not None:
-            counter_modulo = 1 << msg.get_signal_by_name(checks.counter).length
+        for sig in (*checks.valid, *checks.invalid):
+            self._signal_check(msg, sig)
         checksum_fn = None
         if checks.checksum is not None:
             if checks.checksum_scheme is None:
@@ -150,10 +148,11 @@ class Codec:
             length=msg.length,
             roles=roles,
             dbc_message=msg,
-            counter=checks.counter,
-            counter_modulo=counter_modulo,
-            checksum=checks.checksum,
+            counter=self._field(msg, checks.counter),
+            checksum=self._field(msg, checks.checksum),
             checksum_fn=checksum_fn,
+            valid=tuple(checks.valid.items()),
+            invalid=tuple(checks.invalid.items()),
             period_s=period,
             timeout_s=period * checks.timeout_periods if period else None,
         )
@@ -188,12 +187,17 @@ class Codec:
         except Exception:  # cantools: bad length or data for this message
             raise Rejected("decode_error") from None
         values: dict[str, float] = dict(decoded)  # type: ignore[arg-type]
-        if (
-            rx.checksum_fn is not None
-            and rx.checksum is not None
-            and int(values[rx.checksum]) != rx.checksum_fn(rx.frame_id, raw)
-        ):
-            raise Rejected("checksum")
+        ck, ctr = rx.checksum, rx.counter
+        if rx.checksum_fn is not None and ck is not None:
+            ctr_mask = ctr.mask if ctr is not None else bytes(len(raw))
+            if ck.value(values) != rx.checksum_fn(rx.frame_id, raw, ck.mask, ctr_mask):
+                raise Rejected("checksum")
+        for sig, wanted in rx.valid:
+            if int(values[sig]) != wanted:
+                raise Rejected("signal_invalid")
+        for sig, marker in rx.invalid:
+            if abs(values[sig] - marker) < 1e-9:
+                raise Rejected("signal_invalid")
         return values
 
     def measurements(self, rx: RxMessage, t: float, values: dict[str, float]) -> list[Measurement]:
@@ -240,13 +244,17 @@ class Codec:
             if sig.maximum is not None:
                 v = min(v, float(sig.maximum))
             full[sig.name] = v
-        if checks.counter is not None:
-            full[checks.counter] = counter % (1 << msg.get_signal_by_name(checks.counter).length)
-        if checks.checksum is not None:
-            full[checks.checksum] = 0
+        ctr = self._field(msg, checks.counter)
+        ck = self._field(msg, checks.checksum)
+        if ctr is not None:
+            ctr.assign(counter % ctr.modulo, full)
+        if ck is not None:
+            ck.assign(0, full)
         data = msg.encode(full, scaling=True, strict=False)
-        if checks.checksum is not None and checks.checksum_scheme is not None:
-            full[checks.checksum] = scheme(checks.checksum_scheme)(msg.frame_id, data)
+        if ck is not None and checks.checksum_scheme is not None:
+            ctr_mask = ctr.mask if ctr is not None else bytes(len(data))
+            value = scheme(checks.checksum_scheme)(msg.frame_id, data, ck.mask, ctr_mask)
+            ck.assign(value, full)
             data = msg.encode(full, scaling=True, strict=False)
         return bytes(data)
 

@@ -20,9 +20,11 @@ PROFILE_DIR = Path(__file__).resolve().parent.parent / "data" / "dbc" / "profile
 class MessageChecks:
     """Rx checks of one message."""
 
-    counter: str | None = None
-    checksum: str | None = None
+    counter: str | list[str] | None = None  # a list: one field split over signals, LSB first
+    checksum: str | list[str] | None = None
     checksum_scheme: str | None = None
+    valid: dict[str, int] = field(default_factory=dict)  # signal -> value it must have
+    invalid: dict[str, float] = field(default_factory=dict)  # signal -> "not available" value
     rate_hz: float | None = None  # None: from the DBC's GenMsgCycleTime
     timeout_periods: float = 5.0
 

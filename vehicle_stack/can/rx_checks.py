@@ -23,10 +23,10 @@ class RxChecks:
     def check_counter(self, rx: RxMessage, values: dict[str, float]) -> None:
         if rx.counter is None:
             return
-        value = int(values[rx.counter])
+        value = rx.counter.value(values)
         last = self._last_counter.get(rx.name)
         if last is not None:
-            step = (value - last) % rx.counter_modulo
+            step = (value - last) % rx.counter.modulo
             if step == 0:
                 raise Rejected("counter_repeat")
             if step != 1:
