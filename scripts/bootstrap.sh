@@ -2,7 +2,7 @@
 # Set-up for `make demo` / `make test`: Debian packages (when root), .venv, the package.
 # Idempotent: a second run with nothing changed only checks and returns.
 #   scripts/bootstrap.sh          # what the demo needs
-#   scripts/bootstrap.sh --test   # plus what the tests need (can-utils, ...)
+#   scripts/bootstrap.sh --test   # plus what the tests need (can-utils, QEMU for vcan, ...)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -16,6 +16,12 @@ debs=()
 "$PY" -c 'import ensurepip, venv' 2>/dev/null || debs+=(python3-venv)
 if ((want_test)); then
     command -v log2asc >/dev/null || debs+=(can-utils)
+    # the kernel-vcan test: QEMU + busybox initramfs when this kernel has no vcan
+    if [[ ! -e /sys/class/net/vcan0 ]]; then
+        command -v qemu-system-x86_64 >/dev/null || debs+=(qemu-system-x86)
+        command -v busybox >/dev/null || debs+=(busybox-static)
+        command -v cpio >/dev/null || debs+=(cpio)
+    fi
 fi
 
 if ((${#debs[@]})); then

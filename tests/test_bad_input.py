@@ -454,6 +454,7 @@ def test_pipeline_never_raises_on_any_frame(
         "error_frame",
         "remote_frame",
         "unknown_id",
+        "stack_output",
         "fd_frame",
         "dlc_mismatch",
         "decode_error",

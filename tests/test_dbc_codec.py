@@ -221,7 +221,11 @@ def test_lookup_rejects_frames_by_kind(codec: Codec) -> None:
     assert reason(can.Message(arbitration_id=0x100, is_extended_id=True, data=bytes(8))) == (
         "unknown_id"
     )
+    # the stack's own command id is not an input: it has its own reason
     assert reason(can.Message(arbitration_id=0x200, is_extended_id=False, data=bytes(8))) == (
+        "stack_output"
+    )
+    assert reason(can.Message(arbitration_id=0x555, is_extended_id=False, data=bytes(8))) == (
         "unknown_id"
     )
     assert reason(can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(7))) == (

@@ -232,7 +232,8 @@ def test_mpc_holds_speed_with_the_resistive_force() -> None:
     """Tracking a constant reference at the current speed: u is about the resistance."""
     n = MPC.horizon
     v0, grade = 15.0, 0.02
-    mpc = make_mpc()
+    # a light effort weight (the default 1.0 lets the speed sag more over the horizon)
+    mpc = TrackingMpc(P, n, MPC.ts_s, 0.05, MPC.terminal_weight, MPC.slack_weight)
     res = mpc.solve(v0, np.full(n, v0), np.full(n, grade), np.full(n, 7.5), np.full(n, 15.0))
     assert res.solved
     hold = P.drag_factor * v0**2 + P.mass_kg * P.g * (

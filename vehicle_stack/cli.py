@@ -8,10 +8,11 @@ one-line reason on stderr.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,12 +24,25 @@ BUNDLED_DRIVE = Path(__file__).resolve().parent / "data" / "replay" / "hilly-dri
 
 
 def _cmd_simulate(args: argparse.Namespace) -> dict[str, Any]:
+    if args.closed_loop:
+        from vehicle_stack.sim.closed_loop import simulate_closed_loop
+
+        config = load_config(Path(args.config) if args.config else None)
+        plan = Path(args.plan) if args.plan else None
+        return simulate_closed_loop(
+            args.scenario, args.seed, Path(args.out), config, plan, args.gamma, args.position
+        )
     from vehicle_stack.sim.export import simulate_to_log
 
     return simulate_to_log(args.scenario, args.seed, Path(args.out))
 
 
-def _replay_json(args: argparse.Namespace, log_path: Path) -> dict[str, Any]:
+def _replay_json(
+    args: argparse.Namespace,
+    log_path: Path,
+    record: Path | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
     from vehicle_stack.replay import resolve_inputs, run_replay
 
     read_log(log_path)  # a missing or empty log is reported before anything else
@@ -46,6 +60,48 @@ def _replay_json(args: argparse.Namespace, log_path: Path) -> dict[str, Any]:
         config,
         out_log=Path(args.out_log) if args.out_log else None,
         skip_bad=args.skip_bad,
+        record=record or (Path(args.record) if getattr(args, "record", None) else None),
+        progress=progress,
+    )
+
+
+def _cmd_run(args: argparse.Namespace) -> None:
+    """Live on a bus until SIGINT/SIGTERM (no JSON: health goes to Zenoh)."""
+    import threading
+
+    from vehicle_stack.can.codec import Codec
+    from vehicle_stack.can.profile import load_profile
+    from vehicle_stack.grade_map import GradeMap
+    from vehicle_stack.live import open_bus, run_loop, stop_on_signals
+    from vehicle_stack.pipeline import Pipeline
+    from vehicle_stack.planning.reference import Plan, References
+    from vehicle_stack.planning.route import Route
+    from vehicle_stack.telemetry.publisher import make_publisher
+
+    config = load_config(Path(args.config) if args.config else None)
+    codec = Codec(load_profile(args.profile or config.profile))
+    grade_map = GradeMap.load_csv(Path(args.map)) if args.map else None
+    route = Route.load_csv(Path(args.route)) if args.route else None
+    plan = Plan.load_csv(Path(args.plan)) if args.plan else None
+    refs = References(route, grade_map, plan) if route is not None else None
+    bus = open_bus(args.interface, args.channel)
+    publisher = make_publisher(config)
+    pipeline = Pipeline(
+        config, codec, grade_map, refs, publish=publisher.publish if publisher else None
+    )
+    stop = threading.Event()
+    stop_on_signals(stop)
+    print(f"vehicle-stack: running on {args.interface}:{args.channel}", file=sys.stderr, flush=True)
+    try:
+        stats = run_loop(bus, pipeline, stop)
+    finally:
+        bus.shutdown()
+        if publisher is not None:
+            publisher.close()
+    print(
+        f"vehicle-stack: stopped: {stats.received} frames in, {stats.sent} out, "
+        f"send errors {dict(stats.send_errors)}",
+        file=sys.stderr,
     )
 
 
@@ -54,9 +110,18 @@ def _cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_demo(args: argparse.Namespace) -> dict[str, Any]:
+    from vehicle_stack.telemetry.report import make_report
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    result = _replay_json(args, Path(args.log) if args.log else BUNDLED_DRIVE)
+    config = load_config(Path(args.config) if args.config else None)
+    off = args.no_record or not config.telemetry.enabled
+    record = None if off else out / "run.mcap"
+    log_path = Path(args.log) if args.log else BUNDLED_DRIVE
+    with _progress_bar(log_path, not args.json and sys.stderr.isatty()) as progress:
+        result = _replay_json(args, log_path, record, progress)
+    if record is not None:
+        result["report"] = make_report(record, out / "report.png")["out"]
     summary = out / "summary.json"
     summary.write_text(json.dumps(result, indent=2) + "\n")
     result["summary"] = str(summary)
@@ -69,6 +134,61 @@ def _errors(block: dict[str, float]) -> str:
     if not block:
         return "no reference in the log"
     return f"{block['rmse_m']:.2f} m / {block['final_error_m']:.2f} m"
+
+
+@contextlib.contextmanager
+def _progress_bar(log: Path, enabled: bool) -> Iterator[Callable[[int], None]]:
+    """A progress bar on stderr (tqdm) over the log's frames (total from its manifest)."""
+    from tqdm import tqdm
+
+    from vehicle_stack.replay import read_manifest
+
+    total = read_manifest(log).get("frames")
+    with tqdm(
+        total=total if isinstance(total, int) else None,
+        unit=" frames",
+        unit_scale=True,
+        disable=not enabled,
+        file=sys.stderr,
+        desc="demo",
+    ) as bar:
+
+        def update(frames: int) -> None:
+            bar.update(frames - bar.n)
+
+        yield update
+
+
+def _recording_rows(r: dict[str, Any]) -> list[tuple[str, str]]:
+    if "mcap" not in r:
+        return []
+    rec = r["recording"]
+    return [
+        ("recorded (published)", f"{rec['messages']} ({rec['published']}) messages"),
+        ("mcap", f"{r['mcap']} ({rec['bytes'] / 1e6:.1f} MB)"),
+        ("report", r["report"]),
+    ]
+
+
+def _cmd_record(args: argparse.Namespace) -> dict[str, Any]:
+    from vehicle_stack.telemetry.recorder import record
+
+    tel = load_config(Path(args.config) if args.config else None).telemetry
+    return record(
+        Path(args.out),
+        args.key or tel.recorder_key,
+        args.listen or [],
+        args.connect or ([] if args.listen else list(tel.recorder_connect)),
+        args.flush_s if args.flush_s is not None else tel.flush_s,
+        args.rotate_mb,
+        args.rotate_s,
+    )
+
+
+def _cmd_report(args: argparse.Namespace) -> dict[str, Any]:
+    from vehicle_stack.telemetry.report import make_report
+
+    return make_report(Path(args.mcap), Path(args.out))
 
 
 def _print_demo_table(r: dict[str, Any]) -> None:
@@ -88,6 +208,7 @@ def _print_demo_table(r: dict[str, Any]) -> None:
         ("MPC solve p50 / p99", f"{c['solve_us_p50']:.0f} us / {c['solve_us_p99']:.0f} us"),
         ("commanded traction energy", f"{c['energy_kwh']:.3f} kWh"),
         ("realtime factor", f"{r['realtime_factor']:.0f}x"),
+        *_recording_rows(r),
         ("summary", r["summary"]),
     ]
     width = max(len(k) for k, _ in rows)
@@ -146,6 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
     p.add_argument("--log", help="another drive instead of the bundled one")
     _add_replay_options(p)
+    p.add_argument("--no-record", action="store_true", help="no Zenoh recorder, MCAP, report")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_demo)
 
@@ -153,14 +275,53 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="log file; format from the extension")
+    p.add_argument("--closed-loop", action="store_true", help="the whole stack in the loop")
+    p.add_argument("--plan", help="closed loop: plan CSV with v_ref(s) (default: DP plan)")
+    p.add_argument("--gamma", type=float, help="closed loop: DP plan's gamma (default 10)")
+    p.add_argument(
+        "--position",
+        choices=("estimate", "truth", "dead_reckoning"),
+        default="estimate",
+        help="closed loop: the controller's position source (default: the estimator)",
+    )
+    p.add_argument("--config", help="closed loop: stack config TOML")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("replay", help="run the stack on a recorded log")
     p.add_argument("log")
     _add_replay_options(p)
+    p.add_argument("--record", metavar="F.mcap", help="publish on Zenoh to a recorder: MCAP")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_replay)
+
+    p = sub.add_parser("run", help="live on a CAN bus until SIGINT/SIGTERM")
+    p.add_argument("--interface", required=True, help="python-can interface (socketcan, ...)")
+    p.add_argument("--channel", required=True, help="bus channel (vcan0, can0, ...)")
+    p.add_argument("--profile", help="vehicle profile name or .toml path (default: config)")
+    p.add_argument("--map", help="grade map CSV")
+    p.add_argument("--route", help="route CSV (no route: no commands are computed)")
+    p.add_argument("--plan", help="plan CSV with v_ref(s) (default: route's v_max)")
+    p.add_argument("--config", help="stack config TOML (every key optional)")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("record", help="Zenoh to MCAP until SIGINT/SIGTERM")
+    p.add_argument("--out", required=True, metavar="F.mcap")
+    p.add_argument("--connect", action="append", metavar="EP", help="endpoint (repeatable)")
+    p.add_argument("--listen", action="append", metavar="EP", help="endpoint (repeatable)")
+    p.add_argument("--key", help="key expression (default: config, vehicle/**)")
+    p.add_argument("--flush-s", type=float, help="flush period, s (default 0.5, at most 1)")
+    p.add_argument("--rotate-mb", type=float, help="start NAME.001.mcap, ... past this size")
+    p.add_argument("--rotate-s", type=float, help="start a new file after this many seconds")
+    p.add_argument("--config", help="stack config TOML (the telemetry section)")
+    p.add_argument("--json", action="store_true", help="(the exit JSON is always printed)")
+    p.set_defaults(func=_cmd_record, json=True)
+
+    p = sub.add_parser("report", help="plots of a run, from its MCAP")
+    p.add_argument("mcap", metavar="RUN.mcap")
+    p.add_argument("--out", required=True, metavar="PNG")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("map", help="grade maps")
     msub = p.add_subparsers(dest="map_command", required=True)

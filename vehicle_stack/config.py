@@ -61,7 +61,9 @@ class MpcConfig:
 
     horizon: int = 5
     ts_s: float = 0.2
-    gamma: float = 0.05  # effort weight, (m/s)^2 per kN^2
+    # effort weight, (m/s)^2 per kN^2: 1.0, not 0.05, in closed loop on the estimator's
+    # speed (wheel noise): 0.05 made u chatter (5x the sum of |du|) for +13 % energy
+    gamma: float = 1.0
     terminal_weight: float = 10.0  # the terminal cost p(v(t+N|t)), times the stage weight
     slack_weight: float = 100.0  # soft speed bounds (larger slows OSQP down for no gain)
     min_preview_speed_mps: float = 1.0  # preview s_k = s + k Ts max(v, this) at standstill
@@ -89,12 +91,35 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True)
+class TelemetryConfig:
+    """Zenoh telemetry (DESIGN.md): peer mode, multicast scouting always off, explicit
+    endpoints. A router or a second computer is a ``connect`` endpoint."""
+
+    enabled: bool = True
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    connect: tuple[str, ...] = ()  # e.g. a router: "tcp/192.168.1.10:7447"
+    queue_size: int = 10000  # messages waiting for the publisher thread; full: drop, count
+    key_root: str = "vehicle"  # key expressions vehicle/<vehicle_id>/<topic>
+    recorder_key: str = "vehicle/**"  # what the recorder subscribes to
+    recorder_connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    flush_s: float = 0.5  # the recorder ends its chunk and flushes at least this often
+
+    def __post_init__(self) -> None:
+        if self.queue_size < 1:
+            raise ValueError("queue_size must be >= 1")
+        _positive(self, "flush_s")
+        if self.flush_s > 1.0:
+            raise ValueError("flush_s must be <= 1 (kill -9 loses at most a second)")
+
+
+@dataclass(frozen=True)
 class Config:
     profile: str = "vehicle_stack"
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     mpc: MpcConfig = field(default_factory=MpcConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
     vehicle_id: str = "sim"
     status_period_s: float = 1.0
 

@@ -25,13 +25,19 @@ from vehicle_stack.grade_map import GradeMap
 from vehicle_stack.messages import (
     Acceleration,
     CommandMode,
+    Estimate,
     ForceCommand,
     ReferencePosition,
     StackState,
     WheelSpeeds,
 )
-from vehicle_stack.planning.reference import References
+from vehicle_stack.planning.reference import Preview, References
 
+MEASUREMENT_TOPICS: dict[type, str] = {
+    WheelSpeeds: "measurement/wheel_speed",
+    Acceleration: "measurement/imu",
+    ReferencePosition: "measurement/reference_position",  # evaluation truth
+}
 LATE_WINDOW_S = 0.05  # frames older than the clock by more than this are rejected
 MAX_GAP_S = 1.0  # a timestamp jump past this is counted as a gap
 MAX_TIMESTAMP = 1e11  # s: beyond the year 5000 a timestamp is garbage
@@ -146,7 +152,10 @@ class Pipeline:
             return self._tick(self.clock)
         self.used += 1
         self.rx.received(rx, t)
+        publish = self.publish
         for m in measurements:
+            if publish is not None:
+                publish(MEASUREMENT_TOPICS[type(m)], m)
             if isinstance(m, WheelSpeeds):
                 self.estimator.on_wheel_speed(m.t, m.v_m)
                 self.last_wheel_t = max(self.last_wheel_t, m.t)
@@ -214,12 +223,68 @@ class Pipeline:
         cmd = ForceCommand(t, u, mode, v, v_ref, result.u_n, self.solve_ns[-1] / 1e3, result.status)
         self.commands.append(cmd)
         if self.publish is not None:
-            self.publish("command", cmd)
+            self._publish_control(est, s, v_ref, preview, cmd)
+        return self._command_frame(t, u, mode, v_ref)
+
+    def _command_frame(self, t: float, u: float, mode: CommandMode, v_ref: float) -> can.Message:
+        assert self._cmd is not None
         values = {self._cmd.force: u, self._cmd.mode: int(mode)}
         if self._cmd.v_ref is not None:
             values[self._cmd.v_ref] = v_ref
         self._cmd_counter += 1
         return self.codec.frame(self._cmd.message, values, self._cmd_counter - 1, self._abs_time(t))
+
+    def safe_stop(self, timestamp: float) -> list[can.Message]:
+        """The last command before the stack stops: no traction, braking kept (SAFE_COAST)."""
+        if self._cmd is None or self.t0_us is None or not self.commands:
+            return []
+        t = max(self._time(timestamp), self.clock)
+        u = min(self.safety.u_prev, 0.0)
+        self.safety.u_prev = u
+        last = self.commands[-1]
+        cmd = ForceCommand(t, u, CommandMode.SAFE_COAST, last.v_mps, last.v_ref_mps, u, 0.0, "stop")
+        self.commands.append(cmd)
+        return [self._command_frame(t, u, CommandMode.SAFE_COAST, last.v_ref_mps)]
+
+    def _publish_control(
+        self, est: Estimate, s: float, v_ref: float, preview: Preview, cmd: ForceCommand
+    ) -> None:
+        """Stage messages of one control tick (converted to JSON off the control thread)."""
+        assert self.publish is not None
+        e = self.estimator
+        dr = e.dead_reckoning
+        fix = e.last_fix
+        self.publish(
+            "estimate",
+            {
+                "message": est,
+                "sigma_s_m": math.sqrt(est.p_ss) if est.p_ss >= 0.0 else math.nan,
+                "s_dead_reckoning_m": dr.position_at(est.t) if dr.t is not None else math.nan,
+                "innovations": {"speed": e.last_v_innovation, "theta": e.last_theta_innovation},
+                "last_fix_shift_m": fix.shift_m if fix is not None else math.nan,
+            },
+        )
+        self.publish(
+            "reference",
+            {
+                "t": est.t,
+                "s_m": s,
+                "v_ref_mps": v_ref,
+                "grade": float(preview.grade[0]),
+                "v_min_mps": float(preview.v_min[0]),
+                "v_max_mps": float(preview.v_max[0]),
+                "horizon": {
+                    "v_ref_mps": preview.v_ref,
+                    "grade": preview.grade,
+                    "v_min_mps": preview.v_min,
+                    "v_max_mps": preview.v_max,
+                },
+            },
+        )
+        vp = self.config.vehicle
+        self.publish(
+            "command", {"message": cmd, "force_min_n": vp.u_min_n, "force_max_n": vp.u_max_n}
+        )
 
     def stack_state(self) -> StackState:
         if self.t0_us is None:
@@ -238,4 +303,18 @@ class Pipeline:
             st.s_est: max(self.estimator.estimate(t).s_m, 0.0),
         }
         self._status_counter += 1
+        if self.publish is not None:
+            self.publish(
+                "health",
+                {
+                    "t": t,
+                    "state": self.stack_state(),
+                    "estimator_mode": self.estimator.mode(t),
+                    "frames": self.frames,
+                    "frames_used": self.used,
+                    "frames_rejected": dict(self.rejected),
+                    "solver_failures": self.solver_failures,
+                    "timestamp_gaps": self.gaps,
+                },
+            )
         return self.codec.frame(st.message, values, self._status_counter - 1, self._abs_time(t))

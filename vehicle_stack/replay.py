@@ -6,6 +6,7 @@ import hashlib
 import json
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -106,22 +107,44 @@ def run_replay(
     config: Config,
     out_log: Path | None = None,
     skip_bad: bool = False,
+    record: Path | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
-    """Feed the log through the pipeline as fast as possible; return the replay JSON."""
+    """Feed the log through the pipeline as fast as possible; return the replay JSON.
+
+    ``record``: publish the stage messages through Zenoh on loopback to a recorder
+    process writing this MCAP (``mcap`` key of the JSON). ``progress(frames)`` is called
+    every 10,000 frames."""
     codec = Codec(load_profile(inputs.profile))
     refs = None
     if inputs.route is not None:
         refs = References(inputs.route, inputs.grade_map, inputs.plan)
-    pipeline = Pipeline(config, codec, inputs.grade_map, refs)
+    recorded = None
+    if record is not None:
+        from vehicle_stack.telemetry.session import RecordedRun
+
+        recorded = RecordedRun(record, config.vehicle_id, config.telemetry)
+    publish = recorded.publisher.publish if recorded is not None else None
+    pipeline = Pipeline(config, codec, inputs.grade_map, refs, publish=publish)
     sent: list[can.Message] = []
     first = last = None
     wall0 = time.perf_counter()
-    for frame in read_log(inputs.log, skip_bad=skip_bad):
-        if first is None:
-            first = frame.timestamp
-        last = frame.timestamp
-        sent.extend(pipeline.process(frame))
+    try:
+        for frame in read_log(inputs.log, skip_bad=skip_bad):
+            if first is None:
+                first = frame.timestamp
+            last = frame.timestamp
+            sent.extend(pipeline.process(frame))
+            if progress is not None and pipeline.frames % 10_000 == 0:
+                progress(pipeline.frames)
+    except BaseException:
+        if recorded is not None:
+            recorded.finish()
+        raise
     wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(pipeline.frames)
+    mcap = recorded.finish() if recorded is not None else None
     if out_log is not None:
         write_log(out_log, sent)
     duration = float(last - first) if first is not None and last is not None else 0.0
@@ -159,4 +182,7 @@ def run_replay(
     }
     if out_log is not None:
         result["out_log"] = str(out_log)
+    if mcap is not None:
+        result["mcap"] = mcap.pop("path")
+        result["recording"] = mcap
     return result

@@ -67,8 +67,12 @@ class Codec:
         if profile.reference is not None:
             roles.setdefault(profile.reference.message, []).append(ROLE_REFERENCE)
         self.rx: dict[tuple[int, bool], RxMessage] = {}
+        # the profile's other messages are monitored (rx checks, no role), but not the
+        # stack's own output: a frame with a command or status id is not an input
+        own = {m.message for m in (profile.command, profile.status) if m is not None}
         for name in self._checks:
-            roles.setdefault(name, [])
+            if name not in own:
+                roles.setdefault(name, [])
         for name, msg_roles in roles.items():
             rx = self._rx_message(name, tuple(msg_roles))
             self.rx[(rx.frame_id, rx.is_extended)] = rx
@@ -76,6 +80,9 @@ class Codec:
         self._acc = profile.acceleration
         self._ref = profile.reference
         self._check_signals()
+        self._own_ids = {
+            (self.messages[n].frame_id, self.messages[n].is_extended_frame) for n in own
+        }
 
     def _check_signals(self) -> None:
         """Every signal the profile names exists in its message: a misspelt command
@@ -157,6 +164,11 @@ class Codec:
             timeout_s=period * checks.timeout_periods if period else None,
         )
 
+    def checks_of(self, name: str) -> RxMessage:
+        """Checks and decoder of any message of the profile (e.g. to verify the stack's
+        own output as a peer would)."""
+        return self._rx_message(name, ())
+
     def rate_hz(self, name: str, default: float) -> float:
         """Expected rate of a received message (profile, else the DBC's cycle time)."""
         for rx in self.rx.values():
@@ -170,9 +182,10 @@ class Codec:
             raise Rejected("error_frame")
         if frame.is_remote_frame:
             raise Rejected("remote_frame")
-        rx = self.rx.get((frame.arbitration_id, bool(frame.is_extended_id)))
+        key = (frame.arbitration_id, bool(frame.is_extended_id))
+        rx = self.rx.get(key)
         if rx is None:
-            raise Rejected("unknown_id")
+            raise Rejected("stack_output" if key in self._own_ids else "unknown_id")
         if frame.is_fd and len(frame.data) > 8:
             raise Rejected("fd_frame")
         if len(frame.data) != rx.length:

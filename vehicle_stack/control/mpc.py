@@ -8,7 +8,16 @@ The drag is linearized about the previous solution's predicted speeds (successiv
 linearization); v_ref and the grade p come from the route, projected from space to time
 at constant speed over the horizon. The force is in kN inside the QP (OSQP converges far
 better scaled; see LIBRARY-NOTES). OSQP is set up once; each step only updates q, l, u
-and the values of A, and is warm started.
+and the values of A, and is warm started; polishing gives the exact active-set solution
+(without it a warm start from a different problem could stop a few N off).
+
+Offset-free tracking: the prior map's grade is off by about 0.8 % (100 N) and the car
+holds at standstill, so the model alone leaves a steady offset, and at a stop on a map
+error it can stay parked (the model says a small force already moves it). A force
+disturbance d_k (N, resistive) is added to the model, integrated from the one-step
+prediction error: d += gain m (v_pred - v_measured) / Ts, clamped to +-d_max; it is not
+updated while the car stands and the prediction says it should (v <= 0 both). With
+``disturbance_gain = 0`` the QP is exactly the one above.
 """
 
 from __future__ import annotations
@@ -44,6 +53,8 @@ class TrackingMpc:
         gamma: float,
         terminal_weight: float,
         slack_weight: float,
+        disturbance_gain: float = 0.05,
+        disturbance_max_n: float = 600.0,
     ) -> None:
         if horizon < 1:
             raise ValueError("horizon must be >= 1")
@@ -87,6 +98,9 @@ class TrackingMpc:
         self._beta = KN * ts_s / vehicle.mass_kg
         self._v_lin: Array | None = None
         self._solver: osqp.OSQP | None = None
+        self.disturbance_gain = disturbance_gain
+        self.disturbance_max_n = disturbance_max_n
+        self.disturbance_n = 0.0
 
     def _a_values(self, v_lin: Array) -> Array:
         n, p = self.n, self.p
@@ -107,9 +121,13 @@ class TrackingMpc:
         n, p, ts = self.n, self.p, self.ts
         v0 = max(float(v0), 0.0)
         prev = self._v_lin  # successive linearization about the last prediction, shifted
+        if prev is not None and self.disturbance_gain > 0.0 and (v0 > 0.0 or prev[0] > 0.0):
+            d = self.disturbance_n + self.disturbance_gain * p.mass_kg * (prev[0] - v0) / ts
+            self.disturbance_n = min(max(d, -self.disturbance_max_n), self.disturbance_max_n)
         v_lin = np.full(n, v0) if prev is None else np.concatenate([[v0], prev[1:]])
         alpha = 1.0 - ts * 2.0 * p.drag_factor * v_lin / p.mass_kg
         resist = p.mass_kg * p.g * (p.rolling_coefficient * np.sqrt(1.0 - grade**2) + grade)
+        resist = resist + self.disturbance_n
         c = ts / p.mass_kg * (p.drag_factor * v_lin**2 - resist)
         eq = c.copy()
         eq[0] += alpha[0] * v0
@@ -132,7 +150,7 @@ class TrackingMpc:
                 hi,
                 verbose=False,
                 warm_starting=True,
-                polishing=False,
+                polishing=True,  # exact active-set solution: see tests/test_mpc_dense.py
                 eps_abs=1e-5,
                 eps_rel=1e-5,
                 max_iter=4000,

@@ -28,6 +28,9 @@ EXPERIMENTS: dict[str, Experiment] = {
     "paper-planner": Experiment(
         "paper_planner", "DP Results table: traffic flow vs optimal (gamma = 10, 0.1), Pareto"
     ),
+    "paper-offset": Experiment(
+        "paper_offset", "energy with the true position vs 60 m ahead; truth/estimate/DR"
+    ),
 }
 
 

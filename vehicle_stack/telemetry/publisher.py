@@ -1,0 +1,182 @@
+"""Zenoh publisher that never blocks the control loop.
+
+``publish(topic, msg)`` (the pipeline's hook) only appends ``(topic, msg)`` to a bounded
+queue; a full queue drops the message and counts it. A background thread turns messages
+into JSON (schemas.py) and ``put``s them with congestion control BLOCK (DROP lost about
+half of them at full rate). A missing peer is fine: publishing into nothing is a no-op.
+
+``lossless=True`` (offline replay with ``--record`` only) makes a full queue wait instead
+of dropping, so that a replay faster than real time is recorded completely.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Sequence
+
+import zenoh
+
+from vehicle_stack.config import Config
+from vehicle_stack.telemetry.schemas import TOPICS, key_expr, to_payload
+from vehicle_stack.telemetry.zenoh_conf import zenoh_config
+
+log = logging.getLogger(__name__)
+
+POLL_S = 0.001  # the publisher thread's poll period when idle
+
+
+class TelemetryPublisher:
+    def __init__(
+        self,
+        vehicle_id: str,
+        listen: Sequence[str] = (),
+        connect: Sequence[str] = (),
+        queue_size: int = 10000,
+        key_root: str = "vehicle",
+        lossless: bool = False,
+        topics: Sequence[str] = TOPICS,
+    ) -> None:
+        self.vehicle_id = vehicle_id
+        self.lossless = lossless
+        self.queue_size = queue_size
+        self.dropped = 0
+        self.published: Counter[str] = Counter()  # put on Zenoh, per topic
+        self.errors = 0
+        # A deque polled by the publisher thread: append/popleft are atomic, and the
+        # control thread never takes a lock or wakes a thread (a Condition's notify cost
+        # ~15 us per message in GIL hand-overs).
+        self._items: deque[tuple[str, object]] = deque()
+        self._submitted = 0
+        self._done = 0
+        self._session = zenoh.open(zenoh_config(listen, connect))
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._key_root = key_root
+        for topic in topics:
+            self._declare(topic)
+        self._closed = False
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name="telemetry", daemon=True)
+        self._thread.start()
+
+    def _declare(self, topic: str) -> zenoh.Publisher:
+        pub = self._session.declare_publisher(
+            key_expr(self.vehicle_id, topic, self._key_root),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
+        self._publishers[topic] = pub
+        return pub
+
+    # -- control thread ------------------------------------------------------------------
+    def publish(self, topic: str, msg: object) -> None:
+        """Enqueue; never waits (unless lossless). Safe to call after close (no-op)."""
+        if self._closed:
+            return
+        if len(self._items) >= self.queue_size:
+            if not self.lossless:
+                self.dropped += 1
+                return
+            while len(self._items) >= self.queue_size:
+                time.sleep(POLL_S)
+        self._submitted += 1
+        self._items.append((topic, msg))
+
+    # -- background thread ---------------------------------------------------------------
+    def _run(self) -> None:
+        items = self._items
+        while True:
+            if not items:
+                if self._stopping:
+                    return
+                time.sleep(POLL_S)
+                continue
+            topic, msg = items.popleft()
+            try:
+                payload = to_payload(msg)
+                if topic == "health":
+                    payload["telemetry_dropped"] = self.dropped
+                data = json.dumps(payload, separators=(",", ":")).encode()
+                pub = self._publishers.get(topic) or self._declare(topic)
+                pub.put(data)
+                self.published[topic] += 1
+            except Exception:  # a bad message must not kill the publisher thread
+                self.errors += 1
+                if self.errors <= 3:
+                    log.exception("telemetry: cannot publish on %s", topic)
+            finally:
+                self._done += 1
+
+    def drain(self) -> None:
+        """Wait until everything queued so far has been put on Zenoh."""
+        target = self._submitted
+        while self._done < target and self._thread.is_alive():
+            time.sleep(POLL_S)
+
+    def query(self, key: str, timeout_s: float = 1.0) -> list[bytes]:
+        """Payloads of the replies to a Zenoh query (e.g. the recorder's counts)."""
+        out = []
+        for reply in self._session.get(key, timeout=timeout_s):
+            if reply.ok is not None:
+                out.append(reply.ok.payload.to_bytes())
+        return out
+
+    def matched(self) -> bool:
+        """Every declared publisher has a matching subscriber (e.g. the recorder)."""
+        # a MatchingStatus at run time (the stubs say bool): accept both
+        return all(
+            bool(getattr(p.matching_status, "matching", p.matching_status))
+            for p in self._publishers.values()
+        )
+
+    def wait_matched(self, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.matched():
+                return True
+            time.sleep(0.02)
+        return self.matched()
+
+    @property
+    def count(self) -> int:
+        return sum(self.published.values())
+
+    def close(self, drain: bool = True) -> None:
+        """Drain the queue (or not), undeclare the publishers, then close the session."""
+        if self._closed:
+            return
+        self._closed = True
+        if not drain:
+            self._items.clear()
+        self._stopping = True
+        self._thread.join()
+        for pub in self._publishers.values():
+            pub.undeclare()
+        self._publishers.clear()
+        self._session.close()
+
+    def __enter__(self) -> TelemetryPublisher:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def make_publisher(config: Config) -> TelemetryPublisher | None:
+    """The live stack's publisher from the config's ``[telemetry]`` (None: turned off)."""
+    tel = config.telemetry
+    if not tel.enabled:
+        return None
+    try:
+        return TelemetryPublisher(
+            config.vehicle_id,
+            listen=tel.listen,
+            connect=tel.connect,
+            queue_size=tel.queue_size,
+            key_root=tel.key_root,
+        )
+    except Exception as exc:  # zenoh raises ZError; telemetry must never stop the stack
+        logging.getLogger(__name__).warning("telemetry off: cannot open Zenoh: %s", exc)
+        return None

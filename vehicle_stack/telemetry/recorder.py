@@ -1,0 +1,265 @@
+"""Zenoh to MCAP (``vehicle-stack record``): a separate process from the stack.
+
+Subscribes to ``vehicle/**`` (configurable); the subscriber callback only enqueues (a slow
+callback would block Zenoh's receive thread). The main thread writes MCAP: one channel per
+key expression (topic = key expression), registered with its JSON schema on the key's first
+message, schema encoding ``jsonschema``, message encoding ``json``, zstd chunks, log_time =
+the payload's ``t_ns`` (the stack's clock), publish_time = receive time. The chunk in
+progress is ended and the file flushed at least every ``flush_s`` (<= 1 s), so a kill -9
+loses at most that; SIGINT/SIGTERM finish the file with its summary and index.
+
+A queryable ``vehicle_stack/recorder/<pid>`` answers with the counts so far (a replay
+waits on it before stopping the recorder, so that nothing in flight is cut off).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import struct
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+from typing import IO, Any
+
+import zenoh
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+from zstandard import ZstdError
+
+from vehicle_stack.telemetry.schemas import SCHEMAS, topic_of
+from vehicle_stack.telemetry.zenoh_conf import zenoh_config
+
+STATS_ROOT = "vehicle_stack/recorder"
+GENERIC_SCHEMA: dict[str, Any] = {"type": "object"}
+
+
+def stats_key(pid: int) -> str:
+    return f"{STATS_ROOT}/{pid}"
+
+
+class Recorder:
+    def __init__(
+        self,
+        out: Path,
+        key: str = "vehicle/**",
+        listen: Sequence[str] = (),
+        connect: Sequence[str] = (),
+        flush_s: float = 0.5,
+        queue_size: int = 1_000_000,
+        chunk_size: int = 1024 * 1024,
+        rotate_mb: float | None = None,
+        rotate_s: float | None = None,
+    ) -> None:
+        self.out = out
+        self.files: list[Path] = []
+        self.rotate_bytes = rotate_mb * 1e6 if rotate_mb else None
+        self.rotate_s = rotate_s or None
+        self._chunk_size = chunk_size
+        self.flush_s = min(flush_s, 1.0)
+        self.received = 0
+        self.written = 0
+        self.dropped = 0
+        self.topics: dict[str, int] = {}  # key expression -> messages written
+        self._queue: queue.Queue[tuple[str, bytes, int]] = queue.Queue(maxsize=queue_size)
+        self._stop = threading.Event()
+        self._channels: dict[str, int] = {}
+        self._sequence: dict[int, int] = {}
+        out.parent.mkdir(parents=True, exist_ok=True)
+        self._open(out)
+        self._session = zenoh.open(zenoh_config(listen, connect))
+        self._sub = self._session.declare_subscriber(key, self._on_sample)
+        self._stats = self._session.declare_queryable(stats_key(os.getpid()), self._on_query)
+
+    def _open(self, path: Path) -> None:
+        self.files.append(path)
+        self._file: IO[bytes] = path.open("wb")
+        self._writer = Writer(
+            self._file, compression=CompressionType.ZSTD, chunk_size=self._chunk_size
+        )
+        self._writer.start(profile="", library="vehicle-stack")
+        self._file.flush()
+        self._channels = {}
+        self._opened = time.monotonic()
+
+    def _maybe_rotate(self) -> None:
+        """A new file (``NAME.001.mcap``, ...) once this one is past its size or age; the
+        finished one keeps its summary and index."""
+        too_big = self.rotate_bytes is not None and self._file.tell() >= self.rotate_bytes
+        too_old = self.rotate_s is not None and time.monotonic() - self._opened >= self.rotate_s
+        if too_big or too_old:
+            self._writer.finish()
+            self._file.close()
+            n = len(self.files)
+            self._open(self.out.with_name(f"{self.out.stem}.{n:03d}{self.out.suffix}"))
+
+    # -- Zenoh threads: enqueue only ----------------------------------------------------
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            self._queue.put_nowait((str(sample.key_expr), sample.payload.to_bytes(), 0))
+            self.received += 1
+        except queue.Full:
+            self.dropped += 1
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        query.reply(query.key_expr, json.dumps(self.stats()).encode())
+
+    def stats(self) -> dict[str, Any]:
+        return {"received": self.received, "written": self.written, "dropped": self.dropped}
+
+    # -- writer (main thread) -----------------------------------------------------------
+    def _channel(self, key: str) -> int:
+        cid = self._channels.get(key)
+        if cid is None:
+            topic = topic_of(key)
+            schema = SCHEMAS.get(topic, GENERIC_SCHEMA)
+            name = str(schema.get("title", topic))
+            sid = self._writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
+            cid = self._writer.register_channel(key, "json", sid)
+            self._channels[key] = cid
+            self._sequence[cid] = 0
+        return cid
+
+    def _write(self, key: str, data: bytes) -> None:
+        now = time.time_ns()
+        log_time = now
+        try:
+            t_ns = json.loads(data).get("t_ns")
+            if isinstance(t_ns, int) and t_ns >= 0:
+                log_time = t_ns
+        except (ValueError, AttributeError):
+            pass  # not our JSON: still recorded, at the receive time
+        cid = self._channel(key)
+        seq = self._sequence[cid]
+        self._sequence[cid] = seq + 1
+        self._writer.add_message(cid, log_time, data, now, sequence=seq)
+        self.written += 1
+        self.topics[key] = self.topics.get(key, 0) + 1
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def run(self) -> dict[str, Any]:
+        """Write until stop(); then finish the file. Returns the DESIGN exit JSON."""
+        last_flush = time.monotonic()
+        dirty = False
+        while not self._stop.is_set():
+            timeout = max(self.flush_s - (time.monotonic() - last_flush), 0.0)
+            try:
+                key, data, _ = self._queue.get(timeout=min(timeout, 0.1))
+                self._write(key, data)
+                dirty = True
+            except queue.Empty:
+                pass
+            if time.monotonic() - last_flush >= self.flush_s:
+                if dirty:
+                    self._writer.flush()  # ends the chunk in progress, writes, flushes
+                    dirty = False
+                    self._maybe_rotate()
+                last_flush = time.monotonic()
+        return self.finish()
+
+    def finish(self) -> dict[str, Any]:
+        self._sub.undeclare()
+        self._stats.undeclare()
+        while True:
+            try:
+                key, data, _ = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            self._write(key, data)
+        self._writer.finish()
+        self._file.close()
+        self._session.close()
+        return {
+            "messages": self.written,
+            "topics": dict(sorted(self.topics.items())),
+            "dropped": self.dropped,
+            "out": str(self.out),
+            "files": [str(f) for f in self.files],
+        }
+
+
+def record(
+    out: Path,
+    key: str,
+    listen: Sequence[str],
+    connect: Sequence[str],
+    flush_s: float,
+    rotate_mb: float | None = None,
+    rotate_s: float | None = None,
+) -> dict[str, Any]:
+    """The ``record`` command: run until SIGINT/SIGTERM."""
+    rec = Recorder(out, key, listen, connect, flush_s, rotate_mb=rotate_mb, rotate_s=rotate_s)
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        rec.stop()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    return rec.run()
+
+
+# -- reading back ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Recorded:
+    topic: str
+    log_time: int
+    publish_time: int
+    sequence: int
+    data: bytes
+
+    def json(self) -> dict[str, Any]:
+        value = json.loads(self.data)
+        assert isinstance(value, dict)
+        return value
+
+
+def read_mcap(path: Path) -> Iterator[Recorded]:
+    """Every message of a finished MCAP file, in file order (the official reader)."""
+    with path.open("rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            yield Recorded(
+                channel.topic,
+                message.log_time,
+                message.publish_time,
+                message.sequence,
+                message.data,
+            )
+
+
+def read_mcap_tolerant(path: Path) -> list[Recorded]:
+    """The messages of a possibly unfinished file (recorder killed): records are read in
+    order until the file ends or a record is cut off; no summary or index needed."""
+    channels: dict[int, Channel] = {}
+    out: list[Recorded] = []
+    with path.open("rb") as f:
+        reader = StreamReader(f)
+        try:
+            for record in reader.records:
+                if isinstance(record, Schema):
+                    continue
+                if isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    ch = channels[record.channel_id]
+                    out.append(
+                        Recorded(
+                            ch.topic,
+                            record.log_time,
+                            record.publish_time,
+                            record.sequence,
+                            record.data,
+                        )
+                    )
+        except (McapError, EOFError, ValueError, KeyError, struct.error, ZstdError):
+            pass  # the cut-off record: everything before it is kept
+    return out
