@@ -54,9 +54,10 @@ done
 out=$(sed -n 's/.*vcanvm_out=\([^ ]*\).*/\1/p' /proc/cmdline)
 mount -t 9p -o trans=virtio,version=9p2000.L,ro,multidevs=remap,msize=262144 hostroot /mnt
 mount -t proc proc /mnt/proc; mount -t sysfs sys /mnt/sys; mount -t devtmpfs dev /mnt/dev
-mount -t tmpfs tmp /mnt/tmp; mount -t tmpfs run /mnt/run 2>/dev/null
+# /tmp stays the host's (read-only: the repository or OUTDIR may be under it); a tmpfs at
+# /dev/shm is the scratch space (TMPDIR) and what Zenoh's shared memory needs
+mount -t tmpfs run /mnt/run 2>/dev/null
 mkdir -p /mnt/dev/shm && mount -t tmpfs shm /mnt/dev/shm
-mkdir -p "/mnt$out" 2>/dev/null  # exists already unless it is under /tmp
 mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144 out "/mnt$out"
 chroot /mnt /bin/sh -c "ip link set lo up; ip link add dev vcan0 type vcan && ip link set up vcan0" \
     > "/mnt$out/vm.log" 2>&1
@@ -74,7 +75,7 @@ fi
 
 printf '%s\n' "$cmd" > "$out/cmd.sh"
 printf '%s\n' "$repo" > "$out/cwd"
-{ printf 'export PATH=%q HOME=%q LANG=C.UTF-8 TMPDIR=/tmp\n' "$PATH" "${HOME:-/root}"; } > "$out/env"
+{ printf 'export PATH=%q HOME=%q LANG=C.UTF-8 TMPDIR=/dev/shm\n' "$PATH" "${HOME:-/root}"; } > "$out/env"
 rm -f "$out/rc"
 timeout "${VCAN_VM_TIMEOUT:-900}" qemu-system-x86_64 -accel tcg -cpu max -m 2048 -smp 2 \
     -nographic -no-reboot -monitor none -serial "file:$out/serial.log" \

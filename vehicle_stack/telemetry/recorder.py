@@ -198,13 +198,21 @@ def record(
     rotate_s: float | None = None,
 ) -> dict[str, Any]:
     """The ``record`` command: run until SIGINT/SIGTERM."""
-    rec = Recorder(out, key, listen, connect, flush_s, rotate_mb=rotate_mb, rotate_s=rotate_s)
+    # handlers first: a signal that arrives while the session opens still stops cleanly
+    started: list[Recorder] = []
+    stopping = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
-        rec.stop()
+        stopping.set()
+        for r in started:
+            r.stop()
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    rec = Recorder(out, key, listen, connect, flush_s, rotate_mb=rotate_mb, rotate_s=rotate_s)
+    started.append(rec)
+    if stopping.is_set():
+        rec.stop()
     return rec.run()
 
 
