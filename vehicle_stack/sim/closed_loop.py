@@ -21,7 +21,6 @@ per sensor stream), so a run is deterministic, but not the same draw as the open
 
 from __future__ import annotations
 
-import bisect
 import math
 import time
 from collections import Counter
@@ -45,7 +44,7 @@ from vehicle_stack.pipeline import Pipeline
 from vehicle_stack.planning import dp
 from vehicle_stack.planning.reference import Plan, References
 from vehicle_stack.planning.route import Route
-from vehicle_stack.sim.plant import plant_step
+from vehicle_stack.sim.plant import grade_lookup, plant_step
 from vehicle_stack.sim.run import PLANT_DT
 from vehicle_stack.sim.scenarios import (
     SCENARIOS,
@@ -229,17 +228,7 @@ def run_closed_loop(
     cmd_rx = codec.checks_of(cmd_profile.message)
     cmd_checks = RxChecks()
 
-    road_s = scenario.road.s_m.tolist()
-    road_g = scenario.road.grade.tolist()
-
-    def grade_at(s: float) -> float:
-        i = bisect.bisect_right(road_s, s)
-        if i <= 0:
-            return road_g[0]
-        if i >= len(road_s):
-            return road_g[-1]
-        w = (s - road_s[i - 1]) / (road_s[i] - road_s[i - 1])
-        return road_g[i - 1] + w * (road_g[i] - road_g[i - 1])
+    grade_at = grade_lookup(scenario.road)
 
     m = scenario.sensors
     rng_imu = np.random.default_rng([scenario.seed, 0xC105ED, 1])

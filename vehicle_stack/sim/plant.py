@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import bisect
 import math
+from collections.abc import Callable
 
+from vehicle_stack.grade_map import GradeMap
 from vehicle_stack.vehicle import VehicleParams
 
 
@@ -26,3 +29,21 @@ def plant_step(
         v_next = 0.0
     s_next = s + 0.5 * (v + v_next) * dt
     return s_next, v_next, (v_next - v) / dt
+
+
+def grade_lookup(road: GradeMap) -> Callable[[float], float]:
+    """p(s) of the true road for the plant's scalar steps: the same linear interpolation
+    as ``GradeMap.grade_at``, without numpy's per-call overhead (100 Hz for an hour)."""
+    road_s = road.s_m.tolist()
+    road_g = road.grade.tolist()
+
+    def grade_at(s: float) -> float:
+        i = bisect.bisect_right(road_s, s)
+        if i <= 0:
+            return float(road_g[0])
+        if i >= len(road_s):
+            return float(road_g[-1])
+        w = (s - road_s[i - 1]) / (road_s[i] - road_s[i - 1])
+        return float(road_g[i - 1] + w * (road_g[i] - road_g[i - 1]))
+
+    return grade_at

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import bisect
 from dataclasses import dataclass
 
 import can
@@ -11,7 +10,7 @@ import numpy.typing as npt
 
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.sim.driver import CycleDriver, RouteDriver
-from vehicle_stack.sim.plant import plant_step
+from vehicle_stack.sim.plant import grade_lookup, plant_step
 from vehicle_stack.sim.scenarios import Scenario
 from vehicle_stack.sim.sensors import accelerometer, wheel_speeds
 
@@ -46,17 +45,7 @@ def drive(scenario: Scenario) -> Truth:
         driver = CycleDriver(c.t_s, c.v_mps, c.a_mps2, p)
     else:
         raise ValueError(f"scenario {scenario.name} has neither a route nor a cycle")
-    road_s = scenario.road.s_m.tolist()
-    road_g = scenario.road.grade.tolist()
-
-    def grade_at(s: float) -> float:
-        i = bisect.bisect_right(road_s, s)
-        if i <= 0:
-            return road_g[0]
-        if i >= len(road_s):
-            return road_g[-1]
-        w = (s - road_s[i - 1]) / (road_s[i] - road_s[i - 1])
-        return road_g[i - 1] + w * (road_g[i] - road_g[i - 1])
+    grade_at = grade_lookup(scenario.road)
 
     n_max = int(scenario.max_duration_s / PLANT_DT)
     per_driver = round(DRIVER_DT / PLANT_DT)
