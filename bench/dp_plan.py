@@ -10,22 +10,20 @@ problem (same bounds, inputs and landing inputs, same cost):
 - ``python_loop``: a Python double loop over states and inputs, timed on the last
   ``LOOP_STAGES`` stages of the backward sweep and extrapolated linearly to all stages.
 
-Usage: ``python bench/dp_plan.py [--repeat N]``. Targets (issue 7): at most 0.1 s, 50 MB.
+Usage: ``python bench/dp_plan.py [--repeat N] [--quick]``. Targets (issue 7): at most
+0.1 s, 50 MB.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import os
-import platform
 import statistics
 import sys
 import time
 import tracemalloc
 from typing import Any
 
+import benchlib
 import numpy as np
 
 from vehicle_stack.planner import load_inputs
@@ -163,9 +161,11 @@ def python_loop_stage_s(route: Any, grade_map: Any, stages: int) -> float:
 
 
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = benchlib.parser(__doc__)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
+    if args.quick:
+        args.repeat = 1
     inputs = load_inputs("urban-12km")
     route, gm = inputs.route, inputs.grade_map
     fast(route, gm)  # warm-up (imports, caches)
@@ -187,7 +187,8 @@ def main(argv: list[str]) -> int:
     numpy_plain(route, gm)
     _, plain_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    per_stage = python_loop_stage_s(route, gm, LOOP_STAGES)
+    loop_stages = LOOP_STAGES // 4 if args.quick else LOOP_STAGES
+    per_stage = python_loop_stage_s(route, gm, loop_stages)
     grid = res.grid
     med = statistics.median(runs)
     plain_med = statistics.median(plain_runs)
@@ -213,29 +214,26 @@ def main(argv: list[str]) -> int:
         "numpy_plain_energy_kwh": plain_energy,
         "energy_kwh": res.profile.energy_kwh,
         "python_loop_s_extrapolated": per_stage * grid.n_steps,
-        "python_loop_note": f"backward sweep only, last {LOOP_STAGES} stages timed, x "
-        f"{grid.n_steps / LOOP_STAGES:.0f}",
+        "python_loop_note": f"backward sweep only, last {loop_stages} stages timed, x "
+        f"{grid.n_steps / loop_stages:.0f}",
         "speedup_vs_python_loop": per_stage * grid.n_steps / med,
-        "machine": {
-            "cpu": _cpu_model(),
-            "cores": os.cpu_count(),
-            "python": platform.python_version(),
-            "numpy": np.__version__,
-        },
     }
-    print(json.dumps(out))
+    out["rows"] = [
+        benchlib.row(
+            "DP plan, 12 km route, ds 10 m, dv 0.1 m/s, 61 inputs, s",
+            med,
+            "s",
+            "plain vectorized numpy DP",
+            plain_med,
+            "<= 0.1 s, <= 50 MB",
+            out["meets_target"],
+            False,
+            f"peak {peak / 1e6:.1f} MB vs {plain_peak / 1e6:.0f} MB; Python loop "
+            f"{per_stage * grid.n_steps:.1f} s (extrapolated from {loop_stages} stages)",
+        )
+    ]
+    benchlib.emit(out)
     return 0
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 if __name__ == "__main__":

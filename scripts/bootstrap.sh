@@ -16,6 +16,8 @@ debs=()
 "$PY" -c 'import ensurepip, venv' 2>/dev/null || debs+=(python3-venv)
 if ((want_test)); then
     command -v log2asc >/dev/null || debs+=(can-utils)
+    # deploy/'s unit files are checked with systemd-analyze verify (no systemd needs to run)
+    command -v systemd-analyze >/dev/null || debs+=(systemd)
     # the kernel-vcan test: QEMU + busybox initramfs when this kernel has no vcan
     if [[ ! -e /sys/class/net/vcan0 ]]; then
         command -v qemu-system-x86_64 >/dev/null || debs+=(qemu-system-x86)

@@ -30,7 +30,8 @@ if [[ ! -f $kdir/boot/vmlinuz-$ver ]]; then
     dpkg -x "$tmp"/"$pkg"_*.deb "$kdir.part" && rm -rf "$tmp" && mv "$kdir.part" "$kdir"
 fi
 
-initrd=$cache/initrd-$ver.cpio.gz
+# the initramfs is rebuilt whenever this script changes (its init is written below)
+initrd=$cache/initrd-$ver-$(sha256sum "$0" | cut -c1-12).cpio.gz
 if [[ ! -f $initrd ]]; then
     root=$(mktemp -d)
     mkdir -p "$root"/{bin,mods,proc,sys,dev,mnt,loaded}
@@ -52,7 +53,9 @@ for pass in 1 2 3 4 5 6; do
     done
 done
 out=$(sed -n 's/.*vcanvm_out=\([^ ]*\).*/\1/p' /proc/cmdline)
-mount -t 9p -o trans=virtio,version=9p2000.L,ro,multidevs=remap,msize=262144 hostroot /mnt
+# cache=loose: the root is read-only here, so the guest may cache what it looked up (the
+# Python imports do thousands of lookups; uncached, each is a round trip to QEMU)
+mount -t 9p -o trans=virtio,version=9p2000.L,ro,multidevs=remap,msize=262144,cache=loose hostroot /mnt
 mount -t proc proc /mnt/proc; mount -t sysfs sys /mnt/sys; mount -t devtmpfs dev /mnt/dev
 # /tmp stays the host's (read-only: the repository or OUTDIR may be under it); a tmpfs at
 # /dev/shm is the scratch space (TMPDIR) and what Zenoh's shared memory needs
@@ -77,7 +80,11 @@ printf '%s\n' "$cmd" > "$out/cmd.sh"
 printf '%s\n' "$repo" > "$out/cwd"
 { printf 'export PATH=%q HOME=%q LANG=C.UTF-8 TMPDIR=/dev/shm\n' "$PATH" "${HOME:-/root}"; } > "$out/env"
 rm -f "$out/rc"
-timeout "${VCAN_VM_TIMEOUT:-900}" qemu-system-x86_64 -accel tcg -cpu max -m 2048 -smp 2 \
+# -cpu Nehalem (x86-64-v2, numpy's baseline), not max: with max, QEMU 7.2's TCG offers AVX2,
+# numpy dispatches its AVX2 kernels, and under that emulation they went wrong (a numpy
+# argsort check and a replay segfaulted; the live stack had every QP "primal infeasible")
+timeout "${VCAN_VM_TIMEOUT:-900}" qemu-system-x86_64 -accel tcg -cpu "${VCAN_VM_CPU:-Nehalem}" \
+    -m 2048 -smp 2 \
     -nographic -no-reboot -monitor none -serial "file:$out/serial.log" \
     -kernel "$kdir/boot/vmlinuz-$ver" -initrd "$initrd" \
     -append "console=ttyS0 rdinit=/init panic=-1 quiet vcanvm_out=$out" \

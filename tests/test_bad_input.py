@@ -31,11 +31,11 @@ from vehicle_stack.tomlconf import from_dict
 PAPER = REPLAY_DIR / "paper-sim.log"
 
 
-def with_sidecars(tmp_path: Path, name: str) -> Path:
-    """A path ``tmp_path/name`` whose stem has the bundled paper-sim manifest, map and route
+def with_sidecars(tmp_path: Path, name: str, drive: str = "paper-sim") -> Path:
+    """A path ``tmp_path/name`` whose stem has a bundled drive's manifest, map and route
     beside it, so the replay has all it needs but the log itself."""
     stem = name.split(".")[0]
-    manifest = json.loads((REPLAY_DIR / "paper-sim.manifest.json").read_text())
+    manifest = json.loads((REPLAY_DIR / f"{drive}.manifest.json").read_text())
     for key in ("map", "route", "truth_map"):
         dest = tmp_path / f"{stem}.{key}.csv"
         shutil.copy(REPLAY_DIR / manifest[key], dest)
@@ -221,7 +221,9 @@ def test_bad_record_names_its_number_and_skip_bad_keeps_the_good_frames(
     assert_one_line_naming(lines, str(log), "record 1001")
     assert main(["replay", str(log), "--json", "--skip-bad"]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["frames"] == r["frames_used"] == 1000
+    assert r["frames"] == r["frames_used"] == 1001  # the frame after the bad line too
+    assert r["records_skipped"] == 1
+    assert r["skipped_records"][0]["line"] == 1001
 
 
 def test_truncated_gzip_log(tmp_path: Path, capsys, caplog) -> None:

@@ -35,6 +35,8 @@ class Recorder(GradeMapEKF):
         super().predict(dt, a_sensor, accel_std)
 
     def _update(self, y, H, r, force=False):
+        if not self.ops:  # the estimator starts the filter at the first wheel speed
+            self.ops.append(("start", self.x.copy()))
         inn = super()._update(y, H, r, force)
         self.ops.append(("update", y, H.copy(), r, inn.accepted, self.x.copy(), self.P.copy()))
         return inn
@@ -69,7 +71,9 @@ def test_paper_ekf_agrees_with_filterpy_on_a_whole_drive() -> None:
     n_pred = n_upd = 0
     worst = 0.0
     for op in rec.ops:
-        if op[0] == "predict":
+        if op[0] == "start":
+            ref.x = op[1].reshape(2, 1).copy()
+        elif op[0] == "predict":
             _, dt, a, accel_std = op
             s, v = float(ref.x[0, 0]), float(ref.x[1, 0])
             tau_c = nz.grade_corr_m / max(abs(v), 1.0)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import errno
+import itertools
 import threading
+import time
 from pathlib import Path
 
 import can
@@ -13,7 +16,7 @@ from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.live import open_bus, run_loop
+from vehicle_stack.live import BusMonitor, error_classes, open_bus, run_loop, sysfs_link
 from vehicle_stack.logs import read_log
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.pipeline import Pipeline
@@ -23,11 +26,15 @@ from vehicle_stack.planning.route import Route
 REPLAY = Path(__file__).resolve().parents[1] / "replay"
 
 
-def test_live_loop_on_a_virtual_bus_commands_and_stops_safely() -> None:
+def _paper_pipeline(publish: object = None) -> tuple[Codec, Pipeline]:
     codec = Codec(load_profile("vehicle_stack"))
     gm = GradeMap.load_csv(REPLAY / "paper-sim.map.csv")
     refs = References(Route.load_csv(REPLAY / "paper-sim.route.csv"), gm)
-    pipeline = Pipeline(Config(), codec, gm, refs)
+    return codec, Pipeline(Config(), codec, gm, refs, publish=publish)  # type: ignore[arg-type]
+
+
+def test_live_loop_on_a_virtual_bus_commands_and_stops_safely() -> None:
+    codec, pipeline = _paper_pipeline()
     stack_bus = open_bus("virtual", "vs-live-test")
     peer = can.Bus(interface="virtual", channel="vs-live-test")
     stop = threading.Event()
@@ -67,3 +74,143 @@ def test_live_loop_on_a_virtual_bus_commands_and_stops_safely() -> None:
 def test_open_bus_names_the_bus_when_it_cannot() -> None:
     with pytest.raises(InputError, match="nosuch:can9"):
         open_bus("nosuch", "can9")
+
+
+def test_bus_down_sends_nothing_is_reported_and_recovers() -> None:
+    """A virtual bus whose link the test takes down for 1.5 s (on a kernel vcan0 the same
+    is ``ip link set vcan0 down``: tests/test_vcan.py): nothing goes out while it is down,
+    the health names it at once, and commands resume when it is back."""
+    health: list[dict] = []
+
+    def publish(topic: str, msg: object) -> None:
+        if topic == "health":
+            health.append(dict(msg))  # type: ignore[call-overload]
+
+    codec, pipeline = _paper_pipeline(publish)
+    link = {"up": True}
+    monitor = BusMonitor(link=lambda: link["up"], retry_s=0.3)
+    stack_bus = open_bus("virtual", "vs-live-down")
+    peer = can.Bus(interface="virtual", channel="vs-live-down")
+    stop = threading.Event()
+    loop = threading.Thread(
+        target=run_loop, args=(stack_bus, pipeline, stop, 0.02, time.time, monitor)
+    )
+    loop.start()
+    frames = list(read_log(REPLAY / "paper-sim.log"))
+    t0 = frames[0].timestamp
+    received: list[tuple[float, can.Message]] = []
+    phases = {}
+    try:
+        for msg in can.MessageSync([f for f in frames if f.timestamp - t0 < 5.0], timestamps=True):
+            rel = msg.timestamp - t0
+            if rel >= 1.5 and "down" not in phases:
+                link["up"] = False
+                phases["down"] = time.time()
+            if rel >= 3.0 and "up" not in phases:
+                link["up"] = True
+                phases["up"] = time.time()
+            peer.send(msg)
+            while (m := peer.recv(timeout=0)) is not None:
+                received.append((time.time(), m))
+    finally:
+        stop.set()
+        loop.join(timeout=5)
+        while (m := peer.recv(timeout=0.1)) is not None:
+            received.append((time.time(), m))
+        stack_bus.shutdown()
+        peer.shutdown()
+    # the loop sees the link within one poll (20 ms) and the retry holds it down 0.3 s
+    # after it is back; allow 0.1 s of scheduling either side
+    down_window = [m for t, m in received if phases["down"] + 0.1 < t < phases["up"]]
+    after = [m for t, m in received if t > phases["up"] + 0.5 and m.arbitration_id == 0x200]
+    assert down_window == []
+    assert len(after) >= 5
+    assert monitor.down_events == 1 and monitor.suppressed > 0
+    states = [h["bus"]["state"] for h in health if h["bus"] is not None]
+    assert "down" in states and states[-1] == "ok"
+    first_down = next(h for h in health if h["bus"]["state"] == "down")
+    assert first_down["bus"]["link_up"] is False
+    dbc = codec.messages["VS_FORCE_CMD"]
+    modes = [CommandMode(int(dbc.decode(m.data, decode_choices=False)["MODE"])) for m in after]
+    assert CommandMode.TRACKING in modes  # control is back, not stuck in the safe state
+
+
+def test_health_has_rates_latency_solver_and_bus() -> None:
+    health: list[dict] = []
+    _, pipeline = _paper_pipeline(lambda t, m: health.append(m) if t == "health" else None)
+    stack_bus = open_bus("virtual", "vs-live-health")
+    peer = can.Bus(interface="virtual", channel="vs-live-health")
+    stop = threading.Event()
+    loop = threading.Thread(target=run_loop, args=(stack_bus, pipeline, stop))
+    loop.start()
+    frames = list(read_log(REPLAY / "paper-sim.log"))
+    t0 = frames[0].timestamp
+    for msg in can.MessageSync([f for f in frames if f.timestamp - t0 < 3.5], timestamps=True):
+        peer.send(msg)
+    stop.set()
+    loop.join(timeout=5)
+    stack_bus.shutdown()
+    peer.shutdown()
+    # the rates over each period add up to the frames used
+    used = sum(
+        rate * (b["t"] - a["t"])
+        for a, b in itertools.pairwise(health)
+        for rate in b["input_rate_hz"].values()
+    )
+    assert used == pytest.approx(health[-1]["frames_used"] - health[0]["frames_used"], abs=0.5)
+    last = health[-1]
+    rates = last["input_rate_hz"]
+    # paper-sim: wheel speeds 50 Hz, IMU 100 Hz (within 30 %: the virtual bus is paced by
+    # this test's thread)
+    assert 35 < rates["VS_WHEEL_SPEEDS"] < 65 and 70 < rates["VS_IMU"] < 130, rates
+    lat = last["loop_latency"]
+    assert lat["n"] >= 3 and 0 < lat["p50_us"] <= lat["p99_us"] <= lat["max_us"] < 1e6
+    assert last["solve"]["n"] >= 3 and last["solver_status"] == "solved"
+    assert last["compute_latency"]["n"] == last["solve"]["n"]
+    assert last["bus"]["state"] == "ok" and last["bus"]["sent"] > 0
+    assert last["estimate"]["sigma_s_m"] is not None
+
+
+def test_error_frames_are_classified_and_bus_off_is_down() -> None:
+    passive = can.Message(
+        is_error_frame=True, arbitration_id=0x004, data=[0, 0x10, 0, 0, 0, 0, 0, 0]
+    )
+    assert error_classes(passive) == ["controller_rx_passive"]
+    ack = can.Message(is_error_frame=True, arbitration_id=0x020 | 0x080, data=bytes(8))
+    assert error_classes(ack) == ["no_ack", "bus_error"]
+    mon = BusMonitor(link=lambda: None, retry_s=0.5, error_hold_s=2.0)
+    mon.on_frame(passive, 10.0)
+    mon.update(10.0)
+    assert mon.state == "error"
+    mon.on_frame(can.Message(is_error_frame=True, arbitration_id=0x040, data=bytes(8)), 11.0)
+    assert mon.state == "down" and mon.down_events == 1
+    mon.update(11.2)
+    assert mon.state == "down"  # held for retry_s
+    mon.update(11.6)
+    assert mon.state == "error"  # back (probing: no link to look at), errors still recent
+    mon.on_failure("tx", can.CanOperationError("no", errno.ENOBUFS), 11.7)
+    assert mon.state == "down" and mon.down_events == 1  # the probe failed: still one event
+    mon.update(12.3)
+    mon.sent_ok()
+    mon.update(14.0)
+    assert mon.state == "ok"
+    snap = mon.snapshot(14.0)
+    assert snap["errors"] == {"bus_off": 1, "controller_rx_passive": 1, "tx_ENOBUFS": 1}
+    assert abs(snap["down_s"] - (0.6 + 0.6)) < 1e-9
+
+
+def test_enetdown_is_down_until_the_link_is_back() -> None:
+    link = {"up": False}
+    mon = BusMonitor(link=lambda: link["up"], retry_s=0.5)
+    mon.on_failure("rx", OSError(errno.ENETDOWN, "Network is down"), 1.0)
+    assert mon.state == "down"
+    mon.update(5.0)
+    assert mon.state == "down"  # the link is still down
+    link["up"] = True
+    mon.update(5.1)
+    assert mon.state == "ok" and mon.errors == {"rx_ENETDOWN": 1}
+
+
+def test_sysfs_link_reads_the_real_interfaces() -> None:
+    assert sysfs_link("lo")() is True  # loopback: IFF_UP, operstate "unknown"
+    assert sysfs_link("nosuch9")() is False  # a missing interface is down

@@ -8,18 +8,25 @@ import json
 import math
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
+import can
 import jsonschema
 import pytest
 import zenoh
 from mcap.reader import make_reader
 
 from tests.conftest import REPLAY_DIR, ReplayRun, SimulatedLog, make_pipeline, replay_json
+from tests.test_deploy import layout_paths
 from vehicle_stack.can.codec import Codec
-from vehicle_stack.config import Config, TelemetryConfig, load_config
+from vehicle_stack.config import Config, MpcConfig, TelemetryConfig, load_config
+from vehicle_stack.errors import InputError
+from vehicle_stack.live import run_loop
 from vehicle_stack.logs import read_log
 from vehicle_stack.messages import Acceleration, WheelSpeeds
 from vehicle_stack.planning.reference import References
@@ -223,10 +230,38 @@ def test_replay_record_holds_every_published_message(
     # telemetry does not change what the stack does
     assert result["commands_sha256"] == paper_replay.result["commands_sha256"]
 
+    _layout_series_are_in(out)
     png = tmp_path / "report.png"
     rep = make_report(out, png)
     assert rep["panels"] == 5 and png.stat().st_size > 10_000
     assert math.isclose(rep["energy_kwh"], result["control"]["energy_kwh"], rel_tol=0.02)
+
+
+LIVE_ONLY = ("loop_latency", "bus")  # null in a replay (no bus)
+
+
+def _layout_series_are_in(mcap: Path) -> None:
+    """Every series of deploy/foxglove-layout.json has numbers in the MCAP (live-only
+    fields: present, null)."""
+    by_topic: dict[str, list[dict[str, Any]]] = {}
+    for m in read_mcap(mcap):
+        by_topic.setdefault(m.topic, []).append(m.json())
+    for topic, field in layout_paths():
+        msgs = by_topic.get(topic)
+        assert msgs, topic
+        if not field:
+            continue
+        head, *rest = field.split(".")
+        values = []
+        for msg in msgs:
+            value: Any = msg
+            for part in [head, *rest]:
+                value = value.get(part) if isinstance(value, dict) else None
+            values.append(value)
+        if head in LIVE_ONLY:
+            assert all(head in msg for msg in msgs), (topic, field)
+        else:
+            assert any(isinstance(v, int | float) for v in values), (topic, field)
 
 
 def test_report_rejects_a_non_mcap(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -269,9 +304,125 @@ def test_recorder_rotates_files_by_size(tmp_path: Path) -> None:
     assert times == [round(i / 3000.0 * 1e9) for i in range(3000)]
 
 
-def test_telemetry_can_be_turned_off() -> None:
-    assert make_publisher(Config(telemetry=TelemetryConfig(enabled=False))) is None
+def test_telemetry_can_be_turned_off(tmp_path: Path) -> None:
+    off = Config(telemetry=TelemetryConfig(enabled=False))
+    assert make_publisher(off) is None
+    # the health log still works without Zenoh: one JSON line per health message
+    log = tmp_path / "health.jsonl"
+    only_log = make_publisher(off, log)
+    assert only_log is not None and only_log.query("vehicle/**") == []
+    only_log.publish("health", {"t": 1.5, "state": "RUNNING"})
+    only_log.publish("measurement/imu", Acceleration(1.5, 0.0))  # not a health topic
+    only_log.close()
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert lines == [
+        {
+            "topic": "health",
+            "payload": {
+                "t": 1.5,
+                "state": "RUNNING",
+                "t_ns": 1_500_000_000,
+                "telemetry_dropped": 0,
+            },
+        }
+    ]
+    with pytest.raises(InputError, match="health log"):
+        make_publisher(off, tmp_path / "no" / "such" / "dir" / "h.jsonl")
     tel = TelemetryConfig(listen=(free_tcp_endpoint(),))
     pub = make_publisher(Config(telemetry=tel))
     assert pub is not None
     pub.close()
+
+
+# ------------------------------------------------------ the control loop and the recorder
+LATENCY_RUN_S = 6.0
+
+
+def _live_loop_latency(
+    tmp_path: Path, codec: Codec, refs: References, recorder: str
+) -> dict[str, Any]:
+    """The live loop on a virtual bus (paper-sim frames at their real pace, control at
+    20 Hz for more samples) publishing to Zenoh; ``recorder``: "live" (a ``vehicle-stack
+    record`` process), "absent" (nobody subscribed) or "killed" (kill -9 half way)."""
+    endpoint = free_tcp_endpoint()
+    config = Config(
+        mpc=MpcConfig(ts_s=0.05),
+        telemetry=TelemetryConfig(listen=(endpoint,)),
+        status_period_s=1000.0,  # the health never takes the latency window: all samples
+    )
+    pub = make_publisher(config)
+    assert pub is not None
+    proc = None
+    out = tmp_path / f"{recorder}.mcap"
+    if recorder != "absent":
+        cmd = [sys.executable, "-m", "vehicle_stack", "record", "--out", str(out)]
+        cmd += ["--connect", endpoint, "--flush-s", "0.2"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+        assert pub.wait_matched(30.0)
+    pipeline = make_pipeline(config, codec, refs)
+    pipeline.publish = pub.publish
+    channel = f"vs-latency-{recorder}"
+    stack_bus = can.Bus(interface="virtual", channel=channel)
+    peer = can.Bus(interface="virtual", channel=channel)
+    stop = threading.Event()
+    loop = threading.Thread(target=run_loop, args=(stack_bus, pipeline, stop))
+    loop.start()
+    frames = list(read_log(REPLAY_DIR / "paper-sim.log"))
+    t0 = frames[0].timestamp
+    start = time.perf_counter()
+    killed = False
+    try:
+        for f in frames:
+            rel = f.timestamp - t0
+            if rel >= LATENCY_RUN_S:
+                break
+            if recorder == "killed" and not killed and rel >= LATENCY_RUN_S / 2:
+                assert proc is not None
+                os.kill(proc.pid, signal.SIGKILL)
+                killed = True
+            delay = start + rel - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            peer.send(f)
+    finally:
+        stop.set()
+        loop.join(timeout=10)
+        stack_bus.shutdown()
+        peer.shutdown()
+        pub.close(drain=recorder == "live")
+        if proc is not None:
+            if recorder == "live":
+                proc.send_signal(signal.SIGINT)
+            proc.communicate(timeout=30)
+    lat = pipeline.loop_latency.take()
+    return {
+        **lat,
+        "commands": len(pipeline.commands),
+        "submitted": pub.submitted,
+        "published": pub.count,
+        "dropped": pub.dropped,
+        "recorded": len(read_mcap_tolerant(out)) if proc is not None else 0,
+    }
+
+
+def test_control_loop_is_not_slower_with_the_recorder_dead_or_absent(
+    tmp_path: Path, codec: Codec, paper_references: References
+) -> None:
+    """Loop latency (rx timestamp to the command handed to the bus) with a live recorder,
+    with none, and with the recorder killed -9 half way: the same (the publisher's queue
+    is the only coupling; what cannot go out is dropped and counted)."""
+    runs = {
+        r: _live_loop_latency(tmp_path, codec, paper_references, r)
+        for r in ("live", "absent", "killed")
+    }
+    print(json.dumps(runs))  # the figures (pytest -s)
+    live = runs["live"]
+    for name, r in runs.items():
+        assert r["n"] >= 0.8 * LATENCY_RUN_S / 0.05, (name, r)
+        assert r["published"] <= r["submitted"]  # (dropped ones are not submitted)
+        # measured (2 shared cores, two runs): p50 0.9-1.1 ms, p99 1.8-5.8 ms in every mode
+        assert r["p50_us"] < 10 * live["p50_us"] + 1000.0, (name, r, live)
+        assert r["p99_us"] < 100_000.0, (name, r)
+    assert live["recorded"] == live["published"] and live["dropped"] == 0
+    killed = runs["killed"]
+    assert 0 < killed["recorded"] < killed["submitted"]  # up to its last flush

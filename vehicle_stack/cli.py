@@ -14,11 +14,14 @@ import logging
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from vehicle_stack.config import load_config
 from vehicle_stack.errors import InputError
 from vehicle_stack.logs import read_log
+
+if TYPE_CHECKING:
+    import can
 
 BUNDLED_DRIVE = Path(__file__).resolve().parent / "data" / "replay" / "hilly-drive.blf"
 
@@ -42,6 +45,8 @@ def _replay_json(
     log_path: Path,
     record: Path | None = None,
     progress: Callable[[int], None] | None = None,
+    realtime: bool = False,
+    bus: can.BusABC | None = None,
 ) -> dict[str, Any]:
     from vehicle_stack.replay import resolve_inputs, run_replay
 
@@ -62,12 +67,16 @@ def _replay_json(
         skip_bad=args.skip_bad,
         record=record or (Path(args.record) if getattr(args, "record", None) else None),
         progress=progress,
+        realtime=realtime,
+        bus=bus,
     )
 
 
-def _cmd_run(args: argparse.Namespace) -> None:
-    """Live on a bus until SIGINT/SIGTERM (no JSON: health goes to Zenoh)."""
+def _cmd_run(args: argparse.Namespace) -> dict[str, Any] | None:
+    """Live on a bus until SIGINT/SIGTERM (health goes to Zenoh; ``--json``: a summary on
+    exit)."""
     import threading
+    import time
 
     from vehicle_stack.can.codec import Codec
     from vehicle_stack.can.profile import load_profile
@@ -85,7 +94,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
     plan = Plan.load_csv(Path(args.plan)) if args.plan else None
     refs = References(route, grade_map, plan) if route is not None else None
     bus = open_bus(args.interface, args.channel)
-    publisher = make_publisher(config)
+    publisher = make_publisher(config, Path(args.health_log) if args.health_log else None)
     pipeline = Pipeline(
         config, codec, grade_map, refs, publish=publisher.publish if publisher else None
     )
@@ -98,15 +107,35 @@ def _cmd_run(args: argparse.Namespace) -> None:
         bus.shutdown()
         if publisher is not None:
             publisher.close()
+    summary = {
+        "frames": pipeline.frames,
+        "frames_used": pipeline.used,
+        "frames_rejected": dict(sorted(pipeline.rejected.items())),
+        "commands": len(pipeline.commands),
+        "telemetry_dropped": publisher.dropped if publisher is not None else 0,
+        "bus": stats.snapshot(time.time()),
+    }
     print(
         f"vehicle-stack: stopped: {stats.received} frames in, {stats.sent} out, "
-        f"send errors {dict(stats.send_errors)}",
+        f"{stats.suppressed} not sent (bus down), bus errors {dict(stats.errors)}",
         file=sys.stderr,
     )
+    return summary if args.json else None
 
 
 def _cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
-    return _replay_json(args, Path(args.log))
+    if (args.interface is None) != (args.channel is None):
+        raise InputError("replay: --interface and --channel name a bus together")
+    if args.interface is None:
+        return _replay_json(args, Path(args.log), realtime=args.realtime)
+    from vehicle_stack.live import open_bus
+
+    read_log(Path(args.log))  # a bad log is reported before the bus is opened
+    bus = open_bus(args.interface, args.channel)
+    try:
+        return _replay_json(args, Path(args.log), realtime=args.realtime, bus=bus)
+    finally:
+        bus.shutdown()
 
 
 def _cmd_demo(args: argparse.Namespace) -> dict[str, Any]:
@@ -232,6 +261,19 @@ def _cmd_map_build(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def _cmd_calibrate_bias(args: argparse.Namespace) -> dict[str, Any]:
+    from vehicle_stack.bias_calibration import calibrate_bias
+
+    return calibrate_bias(
+        Path(args.log),
+        load_config(Path(args.config) if args.config else None),
+        Path(args.map) if args.map else None,
+        args.t_from,
+        args.t_to,
+        with_offset=not args.no_offset,
+    )
+
+
 def _cmd_plan(args: argparse.Namespace) -> dict[str, Any]:
     from vehicle_stack.planner import run_plan
 
@@ -245,6 +287,30 @@ def _cmd_experiment(args: argparse.Namespace) -> dict[str, Any] | None:
     if args.json:
         return result
     print(render_experiment(args.name, result))
+    return None
+
+
+def _cmd_bench(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The issue-7 benchmark suite (bench/suite.py of a source checkout)."""
+    import importlib.util
+
+    suite_py = Path(__file__).resolve().parents[1] / "bench" / "suite.py"
+    if not suite_py.is_file():
+        raise InputError(f"{suite_py}: no bench/ here: run from a source checkout")
+    sys.path.insert(0, str(suite_py.parent))  # the scripts import bench/benchlib.py
+    spec = importlib.util.spec_from_file_location("vehicle_stack_bench_suite", suite_py)
+    assert spec is not None and spec.loader is not None
+    suite = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(suite)
+    only = [n for n in (args.only or "").split(",") if n]
+    try:
+        out = Path(args.out) if args.out else suite_py.parent / "results.json"
+        result: dict[str, Any] = suite.run(args.quick, only, out)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    if args.json:
+        return result
+    print(suite.table(result))
     return None
 
 
@@ -292,6 +358,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log")
     _add_replay_options(p)
     p.add_argument("--record", metavar="F.mcap", help="publish on Zenoh to a recorder: MCAP")
+    p.add_argument(
+        "--realtime", action="store_true", help="pace the frames at their log times (MessageSync)"
+    )
+    p.add_argument("--interface", help="send the stack's frames on this python-can interface")
+    p.add_argument("--channel", help="... and channel (vcan0, can0, ...)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_replay)
 
@@ -303,6 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--route", help="route CSV (no route: no commands are computed)")
     p.add_argument("--plan", help="plan CSV with v_ref(s) (default: route's v_max)")
     p.add_argument("--config", help="stack config TOML (every key optional)")
+    p.add_argument("--health-log", metavar="F.jsonl", help="also append the health to a file")
+    p.add_argument("--json", action="store_true", help="print a summary JSON on exit")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("record", help="Zenoh to MCAP until SIGINT/SIGTERM")
@@ -333,6 +406,16 @@ def build_parser() -> argparse.ArgumentParser:
     pb.add_argument("--json", action="store_true")
     pb.set_defaults(func=_cmd_map_build)
 
+    p = sub.add_parser("calibrate-bias", help="the paper's accelerometer bias fit on a drive")
+    p.add_argument("log", help="a drive with the reference unit (the calibration GPS)")
+    p.add_argument("--map", help="grade map CSV (default: the log's manifest)")
+    p.add_argument("--from", dest="t_from", type=float, default=0.0, help="stretch start, s")
+    p.add_argument("--to", dest="t_to", type=float, default=float("inf"), help="stretch end, s")
+    p.add_argument("--no-offset", action="store_true", help="the paper's form b t (no b0)")
+    p.add_argument("--config", help="stack config TOML (low-pass, profile)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_calibrate_bias)
+
     from vehicle_stack.experiments import DEFAULT_OUT, EXPERIMENTS
 
     p = sub.add_parser("plan", help="energy-optimal v_ref(s) by dynamic programming")
@@ -352,6 +435,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, help="repeats, for experiments that have them")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_experiment)
+
+    p = sub.add_parser("bench", help="the benchmark suite: each figure with its baseline")
+    p.add_argument("--quick", action="store_true", help="short variant (fewer repeats)")
+    p.add_argument("--only", help="comma-separated figures (default: all)")
+    p.add_argument("--out", help="results JSON to write (default: bench/results.json)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_bench)
     return parser
 
 

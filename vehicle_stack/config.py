@@ -8,10 +8,12 @@ from pathlib import Path
 from vehicle_stack.estimation.ekf import EkfNoise
 from vehicle_stack.estimation.map_matching import MatchConfig
 from vehicle_stack.estimation.odometry_filter import OdometryNoise
+from vehicle_stack.monitor import MonitorConfig
 from vehicle_stack.tomlconf import from_dict, read_toml
 from vehicle_stack.vehicle import VehicleParams
 
 ESTIMATOR_KINDS = ("ekf", "map_odometry", "dead_reckoning")
+ESTIMATOR_STARTS = ("known", "global")
 
 
 @dataclass(frozen=True)
@@ -20,8 +22,16 @@ class EstimatorConfig:
     # by grade-profile matching; "dead_reckoning". The first two need a grade map.
     kind: str = "map_odometry"
     s0_m: float = 0.0  # known position at the start (the paper's GPS-lost point)
+    # "known": start at s0_m; "global": no position known, a whole-map search of the
+    # measured inclination finds it (needs a map-aided kind)
+    start: str = "known"
     stale_after_s: float = 0.2  # an input older than this is stale
-    max_predict_s: float = 1.0  # a gap longer than this is not integrated across
+    # a gap longer than this is bridged at constant speed (EKF), not by the model
+    max_predict_s: float = 1.0
+    # a gap in the wheel speeds up to this long is bridged by the trapezoid of the speeds
+    # before and after it, its uncertainty growing with the gap (velocity integration, map
+    # odometry); a longer one is taken as a new start (a logger restarted), not integrated
+    max_bridge_s: float = 60.0
     lowpass_cutoff_hz: float = 0.5  # accelerometer and wheel-speed low-pass (theta_m)
     theta_every: int = 5  # theta_m update every n-th wheel-speed sample
     estimate_bias: bool = False  # bias as a state; False: the paper's calibrated b0 + b1 t
@@ -48,9 +58,13 @@ class EstimatorConfig:
     def __post_init__(self) -> None:
         if self.kind not in ESTIMATOR_KINDS:
             raise ValueError(f"kind {self.kind!r} is not one of {', '.join(ESTIMATOR_KINDS)}")
+        if self.start not in ESTIMATOR_STARTS:
+            raise ValueError(f"start {self.start!r} is not one of {', '.join(ESTIMATOR_STARTS)}")
+        if self.start == "global" and self.kind == "dead_reckoning":
+            raise ValueError('start = "global" needs a map-aided kind (ekf or map_odometry)')
         if self.theta_every < 1 or self.gate_recovery < 1 or self.theta_window < 1:
             raise ValueError("theta_every, gate_recovery and theta_window must be >= 1")
-        _positive(self, "stale_after_s", "max_predict_s", "lowpass_cutoff_hz")
+        _positive(self, "stale_after_s", "max_predict_s", "max_bridge_s", "lowpass_cutoff_hz")
         _non_negative(self, "initial_accel_std_mps2", "initial_wheel_std_mps", "moving_mps")
         _positive(self, "accel_std_floor_mps2", "wheel_std_floor_mps")
 
@@ -120,6 +134,7 @@ class Config:
     mpc: MpcConfig = field(default_factory=MpcConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)  # input-health checks
     vehicle_id: str = "sim"
     status_period_s: float = 1.0
 

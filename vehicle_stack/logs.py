@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import gzip
+import logging
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, TextIO
 
 import can
+from can.io.generic import MessageReader
+from can.io.player import MESSAGE_READERS
 
 from vehicle_stack.errors import InputError
+
+log = logging.getLogger(__name__)
 
 LOG_SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc", ".mf4")
 
@@ -50,37 +58,166 @@ def write_log(path: Path, frames: Iterable[can.Message]) -> int:
     return n
 
 
-def read_log(path: Path, skip_bad: bool = False) -> Iterator[can.Message]:
-    """Frames of a log in file order; the file is checked before this returns.
+TEXT_SUFFIXES = (".log", ".asc", ".csv", ".trc")
 
-    A record the reader cannot parse is an InputError naming the file and the record
-    number, unless ``skip_bad``: then the reader's own parse errors end the file there
-    (python-can readers cannot resume mid-stream) and the count of good frames stands.
+
+@dataclass
+class SkippedRecord:
+    """A record ``--skip-bad`` went past: where it was and why python-can refused it."""
+
+    record: int  # 1-based number the record would have had among the frames
+    line: int | None  # 1-based line of a text log; None in a binary log
+    reason: str
+
+
+@dataclass
+class LogFrames:
+    """The frames of a log in file order, and the records skipped on the way.
+
+    A record the reader cannot parse is an InputError naming the file, the record number
+    and (text logs) the line, unless ``skip_bad``: then it is counted in ``skipped`` and
+    reading goes on. Text logs (``.log``, ``.asc``, ``.csv``, ``.trc``, also ``.gz``)
+    resume at the next line: python-can's readers cannot resume mid-stream, so a fresh
+    reader of the same class takes the rest of the lines behind the header lines of the
+    first one (what set its number base, start time or columns). A binary log (``.blf``,
+    ``.mf4``) has no line to resync on: its first bad record ends the file there, counted
+    as one skipped record; a BLF shorter than its header's file size is such a record too
+    (python-can's reader stops at the cut without a word).
     """
+
+    path: Path
+    skip_bad: bool = False
+    skipped: list[SkippedRecord] = field(default_factory=list)
+
+    def __iter__(self) -> Iterator[can.Message]:
+        self.skipped.clear()
+        if _base_suffix(self.path) in TEXT_SUFFIXES:
+            return self._checked(self._text_frames())
+        return self._checked(self._binary_frames())
+
+    def _checked(self, frames: Iterator[can.Message]) -> Iterator[can.Message]:
+        n = 0
+        for frame in frames:
+            n += 1
+            yield frame
+        if n == 0:
+            raise InputError(f"{self.path}: no frames in log")
+
+    def _bad(self, n: int, line: int | None, exc: BaseException) -> None:
+        where = f"record {n + 1}" + (f" (line {line})" if line is not None else "")
+        if not self.skip_bad:
+            raise InputError(f"{self.path}: {where}: unreadable: {exc}") from None
+        self.skipped.append(SkippedRecord(n + 1, line, str(exc)))
+        log.warning("%s: %s: unreadable, skipped: %s", self.path, where, exc)
+
+    def _binary_frames(self) -> Iterator[can.Message]:
+        n = 0
+        reader = _open_reader(self.path, str(self.path))
+        try:
+            for frame in reader:
+                n += 1
+                yield frame
+            missing = _missing_bytes(self.path, reader)
+            if missing:  # python-can ends a truncated BLF quietly, as if it were complete
+                self._bad(n, None, ValueError(f"truncated: {missing} bytes missing at the end"))
+        except Exception as exc:  # the readers raise what their parsers raise
+            self._bad(n, None, exc)
+        finally:
+            reader.stop()
+
+    def _text_frames(self) -> Iterator[can.Message]:
+        opener = gzip.open if self.path.name.endswith(".gz") else open
+        try:
+            text = opener(self.path, "rt", encoding="utf-8", errors="surrogateescape")
+        except OSError as exc:
+            raise InputError(f"{self.path}: cannot open log: {exc.strerror or exc}") from None
+        n = 0
+        header: list[str] | None = None
+        with text:
+            lines = _Lines(text, [], 0)
+            while True:
+                try:
+                    for frame in _open_reader(self.path, lines):
+                        if header is None:  # the lines handed out before the frame's own
+                            header = (lines.seen or [])[:-1]
+                            lines.seen = None
+                        n += 1
+                        yield frame
+                    return
+                except Exception as exc:  # the readers raise what their parsers raise
+                    stuck = lines.number == lines.start  # the file itself fails (truncated gz)
+                    self._bad(n, lines.number + stuck, exc)
+                    if stuck:
+                        return
+                if header is not None:
+                    lines = _Lines(text, header, lines.number)
+                else:  # bad before the first frame: the lines before the bad one
+                    lines = _Lines(text, (lines.seen or [])[:-1], lines.number)
+
+
+class _Lines:
+    """Lines of an open text log handed to a python-can reader and counted: first the
+    ``prefix`` (a header replayed to a fresh reader), then the file's next lines.
+
+    ``seen`` keeps what was handed out until the caller sets it to None at the first frame.
+    """
+
+    def __init__(self, text: TextIO, prefix: list[str], start: int) -> None:
+        self._text = text
+        self._prefix = list(prefix)
+        self.start = start
+        self.number = start  # the file line number of the last line handed out
+        self.seen: list[str] | None = []
+        self.closed = False
+
+    def __iter__(self) -> _Lines:
+        return self
+
+    def __next__(self) -> str:
+        if self._prefix:
+            line = self._prefix.pop(0)
+        else:
+            line = next(self._text)
+            self.number += 1
+        if self.seen is not None and len(self.seen) < 10_000:  # a header is short
+            self.seen.append(line)
+        return line
+
+    def close(self) -> None:
+        self.closed = True  # the file itself is closed by its owner
+
+
+def _missing_bytes(path: Path, reader: MessageReader) -> int:
+    """How much shorter a BLF is than its header says (0 when not a BLF, compressed with
+    gzip, or its writer never finished the header)."""
+    if not isinstance(reader, can.BLFReader) or path.name.endswith(".gz"):
+        return 0
+    return max(int(reader.file_size) - path.stat().st_size, 0)
+
+
+def _base_suffix(path: Path) -> str:
+    name = path.name[:-3] if path.name.endswith(".gz") else path.name
+    return Path(name).suffix.lower()
+
+
+def _open_reader(path: Path, source: str | _Lines) -> MessageReader:
+    """python-can's reader for the log's format, on the file or on counted lines."""
+    try:
+        if isinstance(source, str):
+            return can.LogReader(source)
+        lines: Any = source  # the text readers take any iterable of lines as their file
+        return MESSAGE_READERS[_base_suffix(path)](lines)
+    except (ImportError, NotImplementedError) as exc:
+        raise InputError(f"{path}: format needs an optional dependency: {exc}") from None
+    except Exception as exc:  # the readers raise what their parsers raise
+        raise InputError(f"{path}: cannot open log: {exc}") from None
+
+
+def read_log(path: Path, skip_bad: bool = False) -> LogFrames:
+    """The frames of a log (see LogFrames); the file is checked before this returns."""
     _check_suffix(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty log")
-    return _frames(path, skip_bad)
-
-
-def _frames(path: Path, skip_bad: bool) -> Iterator[can.Message]:
-    n = 0
-    try:
-        reader = can.LogReader(str(path))
-    except (ImportError, NotImplementedError) as exc:
-        raise InputError(f"{path}: format needs an optional dependency: {exc}") from None
-    except Exception as exc:  # the readers raise what their parsers raise
-        raise InputError(f"{path}: cannot open log: {exc}") from None
-    try:
-        for frame in reader:
-            n += 1
-            yield frame
-    except Exception as exc:
-        if not skip_bad:
-            raise InputError(f"{path}: record {n + 1}: unreadable: {exc}") from None
-    finally:
-        reader.stop()
-    if n == 0:
-        raise InputError(f"{path}: no frames in log")
+    return LogFrames(path, skip_bad)

@@ -31,7 +31,10 @@ from vehicle_stack.messages import (
     StackState,
     WheelSpeeds,
 )
+from vehicle_stack.monitor import InputMonitor
 from vehicle_stack.planning.reference import Preview, References
+from vehicle_stack.telemetry.health import LatencyWindow, RateWindow
+from vehicle_stack.vehicle import G
 
 MEASUREMENT_TOPICS: dict[type, str] = {
     WheelSpeeds: "measurement/wheel_speed",
@@ -41,6 +44,9 @@ MEASUREMENT_TOPICS: dict[type, str] = {
 LATE_WINDOW_S = 0.05  # frames older than the clock by more than this are rejected
 MAX_GAP_S = 1.0  # a timestamp jump past this is counted as a gap
 MAX_TIMESTAMP = 1e11  # s: beyond the year 5000 a timestamp is garbage
+# this many frames in a row behind the clock are no late frames: the source clock stepped
+# (NTP, a logger restart, one bogus stamp far ahead): the clock goes on from there
+CLOCK_STEP_FRAMES = 20
 
 
 @dataclass
@@ -110,6 +116,19 @@ class Pipeline:
         self.solver_failures = 0
         self.dr_errors = PositionErrors()
         self.ekf_errors = PositionErrors()
+        # health (1 Hz): frames used per message, latency and solve-time windows; the live
+        # loop fills loop_latency (rx timestamp to the command handed to the bus) and
+        # bus_health (the bus's state), replay leaves them empty
+        self.used_by_message: Counter[str] = Counter()
+        self.loop_latency = LatencyWindow()
+        self.compute_latency = LatencyWindow()
+        self.solve_window = LatencyWindow()
+        self.bus_health: Callable[[], dict[str, object]] | None = None
+        self._rates = RateWindow()
+        self.monitor = InputMonitor(config.monitor)
+        self._theta_delay_s = self.estimator.meter.delay_s  # fixed by the filter design
+        self.clock_steps = 0
+        self._behind = 0  # frames in a row rejected as going backwards
         self._cmd_counter = 0
         self._status_counter = 0
         self._cmd = codec.profile.command
@@ -130,6 +149,14 @@ class Pipeline:
     # -- frames --------------------------------------------------------------------------
     def process(self, frame: can.Message) -> list[can.Message]:
         """Handle one received frame; returns the frames to send (commands, status)."""
+        start = time.perf_counter_ns()
+        n_commands = len(self.commands)
+        out = self._process(frame)
+        if len(self.commands) != n_commands:
+            self.compute_latency.add((time.perf_counter_ns() - start) / 1e3)
+        return out
+
+    def _process(self, frame: can.Message) -> list[can.Message]:
         self.frames += 1
         ts = frame.timestamp
         if not isinstance(ts, float | int) or not math.isfinite(ts) or abs(ts) > MAX_TIMESTAMP:
@@ -138,7 +165,17 @@ class Pipeline:
         t = self._time(float(ts))
         if t < self.clock - LATE_WINDOW_S:
             self.rejected["timestamp_backwards"] += 1
+            self.monitor.rejected("timestamp_backwards", self.clock)
+            self._behind += 1
+            if self._behind >= CLOCK_STEP_FRAMES:
+                assert self.t0_us is not None
+                self.t0_us += round((t - self.clock) * 1e6)  # this frame's time: the clock
+                self.clock_steps += 1
+                self._behind = 0
+                self.monitor.clock_step(self.clock)
             return []
+        self._behind = 0
+        self.monitor.frame_time(t, self.clock)
         if t - self.clock > MAX_GAP_S and self.clock > -math.inf:
             self.gaps += 1
         self.clock = max(self.clock, t)
@@ -149,21 +186,40 @@ class Pipeline:
             measurements = self.codec.measurements(rx, t, values)
         except Rejected as r:
             self.rejected[r.reason] += 1
+            self.monitor.rejected(r.reason, self.clock)
             return self._tick(self.clock)
         self.used += 1
+        self.used_by_message[rx.name] += 1
         self.rx.received(rx, t)
         publish = self.publish
         for m in measurements:
             if publish is not None:
                 publish(MEASUREMENT_TOPICS[type(m)], m)
             if isinstance(m, WheelSpeeds):
-                self.estimator.on_wheel_speed(m.t, m.v_m)
+                traction = self.safety.u_prev >= 0.0
+                v_m = self.monitor.wheels(m.t, m.fl, m.fr, m.rl, m.rr, traction)
+                self.estimator.on_wheel_speed(m.t, v_m)
                 self.last_wheel_t = max(self.last_wheel_t, m.t)
+                self._inclination_residual(m.t)
             elif isinstance(m, Acceleration):
-                self.estimator.on_accel(m.t, m.a_sensor)
+                if self.monitor.accel(m.t, m.a_sensor):  # stuck or spike: withheld
+                    self.estimator.on_accel(m.t, m.a_sensor)
             elif isinstance(m, ReferencePosition):
                 self._on_reference(m)
         return self._tick(self.clock)
+
+    def _inclination_residual(self, t: float) -> None:
+        """a_sensor - dv/dt against the map's g p(s) at the estimate, for the monitor's
+        bias check (paper Eq. 3: theta_m lags the road by the meter's delay)."""
+        est = self.estimator
+        theta, gm = est.meter.theta, est.grade_map
+        if theta is None or gm is None:
+            self.monitor.residuals_reset()
+            return
+        e = est.estimate(t)
+        s = e.s_m - e.v_mps * self._theta_delay_s
+        if gm.contains(s):
+            self.monitor.inclination_residual(t, G * (math.sin(theta) - float(gm.grade_at(s))))
 
     def poll(self, timestamp: float) -> list[can.Message]:
         """Run the control ticks due at ``timestamp`` when no frame arrives (live mode)."""
@@ -215,6 +271,7 @@ class Pipeline:
         start = time.perf_counter_ns()
         result = self.mpc.solve(v, preview.v_ref, preview.grade, preview.v_min, preview.v_max)
         self.solve_ns.append(time.perf_counter_ns() - start)
+        self.solve_window.add(self.solve_ns[-1] / 1e3)
         if not result.solved:
             self.solver_failures += 1
         age = t - self.last_wheel_t
@@ -244,6 +301,8 @@ class Pipeline:
         last = self.commands[-1]
         cmd = ForceCommand(t, u, CommandMode.SAFE_COAST, last.v_mps, last.v_ref_mps, u, 0.0, "stop")
         self.commands.append(cmd)
+        if self.publish is not None:  # the recording ends with the stop too
+            self._publish_command(cmd)
         return [self._command_frame(t, u, CommandMode.SAFE_COAST, last.v_ref_mps)]
 
     def _publish_control(
@@ -281,6 +340,10 @@ class Pipeline:
                 },
             },
         )
+        self._publish_command(cmd)
+
+    def _publish_command(self, cmd: ForceCommand) -> None:
+        assert self.publish is not None
         vp = self.config.vehicle
         self.publish(
             "command", {"message": cmd, "force_min_n": vp.u_min_n, "force_max_n": vp.u_max_n}
@@ -291,6 +354,8 @@ class Pipeline:
             return StackState.INIT
         if self.commands and self.commands[-1].mode != CommandMode.TRACKING:
             return StackState.DEGRADED
+        if self.monitor.active(self.clock):
+            return StackState.DEGRADED
         return StackState.RUNNING
 
     def _status_frame(self, t: float) -> can.Message:
@@ -299,22 +364,45 @@ class Pipeline:
         values = {
             st.state: int(self.stack_state()),
             st.estimator_mode: int(self.estimator.mode(t)),
-            st.faults: 0,
+            st.faults: self.monitor.flags(t),
             st.s_est: max(self.estimator.estimate(t).s_m, 0.0),
         }
         self._status_counter += 1
         if self.publish is not None:
-            self.publish(
-                "health",
-                {
-                    "t": t,
-                    "state": self.stack_state(),
-                    "estimator_mode": self.estimator.mode(t),
-                    "frames": self.frames,
-                    "frames_used": self.used,
-                    "frames_rejected": dict(self.rejected),
-                    "solver_failures": self.solver_failures,
-                    "timestamp_gaps": self.gaps,
-                },
-            )
+            self.publish("health", self.health(t))
         return self.codec.frame(st.message, values, self._status_counter - 1, self._abs_time(t))
+
+    def health(self, t: float) -> dict[str, object]:
+        """The health message (topic ``health``): counts since the start, rates, latency and
+        solve-time percentiles over the period since the previous one."""
+        est = self.estimator.estimate(t)
+        last = self.commands[-1] if self.commands else None
+        return {
+            "t": t,
+            "state": self.stack_state(),
+            "estimator_mode": est.mode,
+            "frames": self.frames,
+            "frames_used": self.used,
+            "frames_rejected": dict(self.rejected),
+            "input_rate_hz": self._rates.rates(self.used_by_message, t),
+            "counter_gaps": dict(self.rx.counter_gaps),
+            "estimate": {
+                "s_m": est.s_m,
+                "v_mps": est.v_mps,
+                "p_ss": est.p_ss,
+                "p_sv": est.p_sv,
+                "p_vv": est.p_vv,
+                "sigma_s_m": math.sqrt(est.p_ss) if est.p_ss >= 0.0 else math.nan,
+            },
+            "command_mode": last.mode if last is not None else None,
+            "solver_status": last.solver_status if last is not None else None,
+            "solver_failures": self.solver_failures,
+            "solve": self.solve_window.take(),
+            "compute_latency": self.compute_latency.take(),
+            "loop_latency": self.loop_latency.take(),
+            "bus": self.bus_health() if self.bus_health is not None else None,
+            "timestamp_gaps": self.gaps,
+            "faults": self.monitor.active(t),
+            "fault_events": dict(self.monitor.events),
+            "clock_steps": self.clock_steps,
+        }

@@ -6,7 +6,7 @@ import hashlib
 import json
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -109,9 +109,17 @@ def run_replay(
     skip_bad: bool = False,
     record: Path | None = None,
     progress: Callable[[int], None] | None = None,
+    realtime: bool = False,
+    bus: can.BusABC | None = None,
 ) -> dict[str, Any]:
-    """Feed the log through the pipeline as fast as possible; return the replay JSON.
+    """Feed the log through the pipeline; return the replay JSON.
 
+    As fast as possible by default; ``realtime`` paces the frames at their recorded times
+    (python-can's MessageSync), for hardware in the loop. Either way the clock is the
+    frames' own log time, so both give the same commands. ``bus``: the stack's output
+    frames (commands, status) are sent on it as they come, as live (``live.send_frames``:
+    nothing while the bus is down, failures counted; the ``bus`` block of the JSON);
+    ``out_log`` writes them to a log at the end.
     ``record``: publish the stage messages through Zenoh on loopback to a recorder
     process writing this MCAP (``mcap`` key of the JSON). ``progress(frames)`` is called
     every 10,000 frames."""
@@ -127,14 +135,25 @@ def run_replay(
     publish = recorded.publisher.publish if recorded is not None else None
     pipeline = Pipeline(config, codec, inputs.grade_map, refs, publish=publish)
     sent: list[can.Message] = []
+    monitor = None
+    if bus is not None:
+        from vehicle_stack.live import BusMonitor, link_probe, send_frames
+
+        monitor = BusMonitor(link=link_probe(bus))
     first = last = None
+    log_frames = read_log(inputs.log, skip_bad=skip_bad)
+    frames: Iterable[can.Message] = can.MessageSync(log_frames) if realtime else log_frames
     wall0 = time.perf_counter()
     try:
-        for frame in read_log(inputs.log, skip_bad=skip_bad):
+        for frame in frames:
             if first is None:
                 first = frame.timestamp
             last = frame.timestamp
-            sent.extend(pipeline.process(frame))
+            out = pipeline.process(frame)
+            if bus is not None and monitor is not None:
+                monitor.update(time.time())
+                send_frames(bus, out, monitor, time.time)
+            sent.extend(out)
             if progress is not None and pipeline.frames % 10_000 == 0:
                 progress(pipeline.frames)
     except BaseException:
@@ -179,7 +198,17 @@ def run_replay(
         "commands_sha256": commands_digest(sent, pipeline.t0_us or 0, cmd_id),
         "counter_gaps": dict(sorted(pipeline.rx.counter_gaps.items())),
         "timestamp_gaps": pipeline.gaps,
+        "records_skipped": len(log_frames.skipped),
     }
+    if log_frames.skipped:
+        result["skipped_records"] = [
+            {"record": r.record, "line": r.line, "reason": r.reason}
+            for r in log_frames.skipped[:20]
+        ]
+    if realtime:
+        result["realtime"] = True
+    if bus is not None and monitor is not None:
+        result["bus"] = {"channel": str(bus.channel_info), **monitor.snapshot(time.time())}
     if out_log is not None:
         result["out_log"] = str(out_log)
     if mcap is not None:

@@ -12,6 +12,7 @@ import can
 import cantools
 import cantools.database
 
+from vehicle_stack.can.bit_layout import MessageLayout, decode_frame, message_layout
 from vehicle_stack.can.checksums import ChecksumFn, scheme
 from vehicle_stack.can.dbc_loader import load_dbc
 from vehicle_stack.can.fields import SplitField
@@ -34,6 +35,7 @@ class RxMessage:
     length: int
     roles: tuple[str, ...]
     dbc_message: cantools.database.can.Message
+    layout: MessageLayout | None  # shift-and-mask decode (None: cantools decodes)
     counter: SplitField | None
     checksum: SplitField | None
     checksum_fn: ChecksumFn | None
@@ -61,6 +63,7 @@ class Codec:
             for msg in load_dbc(path).messages:
                 self.messages[msg.name] = msg
         self._checks: dict[str, MessageChecks] = dict(profile.messages)
+        self._tx: dict[str, tuple[SplitField | None, SplitField | None]] = {}
         roles: dict[str, list[str]] = {}
         roles.setdefault(profile.wheel_speeds.message, []).append(ROLE_WHEEL_SPEEDS)
         roles.setdefault(profile.acceleration.message, []).append(ROLE_ACCELERATION)
@@ -155,6 +158,7 @@ class Codec:
             length=msg.length,
             roles=roles,
             dbc_message=msg,
+            layout=message_layout(msg),
             counter=self._field(msg, checks.counter),
             checksum=self._field(msg, checks.checksum),
             checksum_fn=checksum_fn,
@@ -193,13 +197,20 @@ class Codec:
         return rx
 
     def decode(self, rx: RxMessage, data: bytes | bytearray) -> dict[str, float]:
-        """Decode and verify the checksum; raises Rejected."""
+        """Decode and verify the checksum; raises Rejected.
+
+        A message of plain integer signals is read by shift and mask (bit_layout: the
+        same values as cantools, about twice as fast); any other goes through cantools."""
         raw = bytes(data)
-        try:
-            decoded = rx.dbc_message.decode(raw, decode_choices=False, scaling=True)
-        except Exception:  # cantools: bad length or data for this message
-            raise Rejected("decode_error") from None
-        values: dict[str, float] = dict(decoded)  # type: ignore[arg-type]
+        layout = rx.layout
+        if layout is not None and len(raw) == layout.length:
+            values = decode_frame(layout, raw)
+        else:
+            try:
+                decoded = rx.dbc_message.decode(raw, decode_choices=False, scaling=True)
+            except Exception:  # cantools: bad length or data for this message
+                raise Rejected("decode_error") from None
+            values = dict(decoded)  # type: ignore[arg-type]
         ck, ctr = rx.checksum, rx.counter
         if rx.checksum_fn is not None and ck is not None:
             ctr_mask = ctr.mask if ctr is not None else bytes(len(raw))
@@ -257,8 +268,7 @@ class Codec:
             if sig.maximum is not None:
                 v = min(v, float(sig.maximum))
             full[sig.name] = v
-        ctr = self._field(msg, checks.counter)
-        ck = self._field(msg, checks.checksum)
+        ctr, ck = self._tx_fields(name)
         if ctr is not None:
             ctr.assign(counter % ctr.modulo, full)
         if ck is not None:
@@ -270,6 +280,17 @@ class Codec:
             ck.assign(value, full)
             data = msg.encode(full, scaling=True, strict=False)
         return bytes(data)
+
+    def _tx_fields(self, name: str) -> tuple[SplitField | None, SplitField | None]:
+        """Counter and checksum fields of a message the stack sends (built once: each
+        costs a cantools encode per signal)."""
+        fields = self._tx.get(name)
+        if fields is None:
+            msg = self._message(name)
+            checks = self._checks.get(name, MessageChecks())
+            fields = (self._field(msg, checks.counter), self._field(msg, checks.checksum))
+            self._tx[name] = fields
+        return fields
 
     def frame(self, name: str, values: dict[str, float], counter: int, t: float) -> can.Message:
         msg = self._message(name)

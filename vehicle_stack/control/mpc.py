@@ -35,6 +35,19 @@ Array = npt.NDArray[np.float64]
 KN = 1000.0
 
 
+OSQP_SETTINGS = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 4000}
+
+
+@dataclass(frozen=True)
+class QpData:
+    """One step's QP in OSQP's form: min z'Pz/2 + q'z  s.t.  lo <= A z <= hi."""
+
+    q: Array
+    lo: Array
+    hi: Array
+    ax: Array  # values of A in CSC order
+
+
 @dataclass(frozen=True)
 class MpcResult:
     u_n: float  # first input, N (clipped to the limits)
@@ -94,8 +107,19 @@ class TrackingMpc:
             (np.arange(1, len(rows) + 1, dtype=float), (self._rows, self._cols)),
             shape=(5 * n, 3 * n),
         )
-        self._perm = order.data.astype(int) - 1  # csc data order -> our entry order
-        self._beta = KN * ts_s / vehicle.mass_kg
+        perm = order.data.astype(int) - 1  # csc data order -> our entry order
+        # entries of dynamics row k: v_{k+1}, u_k (1, -beta), then v_k (-alpha_k) if k >= 1
+        beta = KN * ts_s / vehicle.mass_kg
+        dyn = np.concatenate([[1.0, -beta], np.tile([1.0, -beta, 0.0], n - 1)])
+        const = np.concatenate([dyn, np.ones(n), np.tile([1.0, -1.0], n), np.ones(3 * n)])
+        self._a_const = const[perm]
+        self._a_alpha = np.argsort(perm)[3 * np.arange(1, n) + 1]
+        # the bounds' constant rows (u limits, one-sided v bounds, e >= 0); each step
+        # writes the dynamics rows and the v bounds into copies
+        inf = np.full(n, np.inf)
+        u_lo, u_hi = np.full(n, vehicle.u_min_n / KN), np.full(n, vehicle.u_max_n / KN)
+        self._lo0 = np.concatenate([np.zeros(n), u_lo, -inf, np.zeros(n), np.zeros(n)])
+        self._hi0 = np.concatenate([np.zeros(n), u_hi, np.zeros(n), inf, inf])
         self._v_lin: Array | None = None
         self._solver: osqp.OSQP | None = None
         self.disturbance_gain = disturbance_gain
@@ -103,21 +127,25 @@ class TrackingMpc:
         self.disturbance_n = 0.0
 
     def _a_values(self, v_lin: Array) -> Array:
-        n, p = self.n, self.p
+        """Values of A in CSC order: the constant entries, and -alpha_k of Eq. 7's
+        drag linearization at the v_k entries of the dynamics rows k >= 1."""
+        p = self.p
         alpha = 1.0 - self.ts * 2.0 * p.drag_factor * v_lin / p.mass_kg
-        vals: list[float] = []
-        for k in range(n):
-            vals += [1.0, -self._beta]
-            if k > 0:
-                vals.append(-alpha[k])
-        vals += [1.0] * n
-        vals += [1.0, -1.0] * n
-        vals += [1.0, 1.0] * n
-        vals += [1.0] * n
-        return np.asarray(vals)[self._perm]
+        vals = self._a_const.copy()
+        vals[self._a_alpha] = -alpha[1:]
+        return vals
 
-    def solve(self, v0: float, v_ref: Array, grade: Array, v_min: Array, v_max: Array) -> MpcResult:
-        """One MPC step from measured speed v0 over the previewed v_ref, grade and bounds."""
+    def matrices(self, qp: QpData) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+        """P and A of the QP (A with the values ``qp.ax``, CSC order as OSQP's update)."""
+        a = sp.csc_matrix(
+            (np.empty(self._rows.size), (self._rows, self._cols)), shape=(5 * self.n, 3 * self.n)
+        )
+        a.data[:] = qp.ax
+        return self._P, a
+
+    def build_qp(self, v0: float, v_ref: Array, grade: Array, v_min: Array, v_max: Array) -> QpData:
+        """This step's QP (Eq. 14) from measured speed v0; advances the disturbance
+        estimate. ``solve`` is ``solve_qp(build_qp(...))``."""
         n, p, ts = self.n, self.p, self.ts
         v0 = max(float(v0), 0.0)
         prev = self._v_lin  # successive linearization about the last prediction, shifted
@@ -131,32 +159,38 @@ class TrackingMpc:
         c = ts / p.mass_kg * (p.drag_factor * v_lin**2 - resist)
         eq = c.copy()
         eq[0] += alpha[0] * v0
-        q = np.concatenate([np.zeros(n), -2.0 * self._w * v_ref, np.zeros(n)])
-        inf = np.full(n, np.inf)
-        lo = np.concatenate([eq, np.full(n, p.u_min_n / KN), -inf, v_min, np.zeros(n)])
-        hi = np.concatenate([eq, np.full(n, p.u_max_n / KN), v_max, inf, inf])
-        ax = self._a_values(v_lin)
+        q = np.zeros(3 * n)
+        q[n : 2 * n] = -2.0 * self._w * v_ref
+        lo, hi = self._lo0.copy(), self._hi0.copy()
+        lo[:n] = hi[:n] = eq
+        lo[3 * n : 4 * n] = v_min
+        hi[2 * n : 3 * n] = v_max
+        return QpData(q, lo, hi, self._a_values(v_lin))
+
+    def solve(self, v0: float, v_ref: Array, grade: Array, v_min: Array, v_max: Array) -> MpcResult:
+        """One MPC step from measured speed v0 over the previewed v_ref, grade and bounds."""
+        return self.solve_qp(self.build_qp(v0, v_ref, grade, v_min, v_max))
+
+    def solve_qp(self, qp: QpData) -> MpcResult:
+        """Solve this step's QP: OSQP set up on the first call, then updated and warm
+        started."""
+        n, p = self.n, self.p
         if self._solver is None:
-            a = sp.csc_matrix(
-                (np.empty(self._rows.size), (self._rows, self._cols)), shape=(5 * n, 3 * n)
-            )
-            a.data[:] = ax
+            p_mat, a_mat = self.matrices(qp)
             self._solver = osqp.OSQP()
             self._solver.setup(
-                self._P,
-                q,
-                a,
-                lo,
-                hi,
+                p_mat,
+                qp.q,
+                a_mat,
+                qp.lo,
+                qp.hi,
                 verbose=False,
                 warm_starting=True,
                 polishing=True,  # exact active-set solution: see tests/test_mpc_dense.py
-                eps_abs=1e-5,
-                eps_rel=1e-5,
-                max_iter=4000,
+                **OSQP_SETTINGS,
             )
         else:
-            self._solver.update(q=q, l=lo, u=hi, Ax=ax)
+            self._solver.update(q=qp.q, l=qp.lo, u=qp.hi, Ax=qp.ax)
         res = self._solver.solve(raise_error=False)
         status = str(res.info.status)
         solved = status == "solved"

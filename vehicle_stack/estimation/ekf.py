@@ -1,7 +1,8 @@
 """The paper's EKF on a prior grade map (Localization: Eqs. 4-6, 8), with extensions.
 
 State x = [s, v] (paper), optionally extended by
-- b: the accelerometer bias, estimated online (so no calibration drive is needed);
+- b, r: the accelerometer bias and its drift rate, estimated online (so no calibration
+  drive is needed): the paper's linear drift b0 + b1 t (Eq. 8) as states;
 - eps: the wheel-speed scale error, v_m = (1 + eps) v (a tire-radius error: the reason
   velocity integration drifts);
 - d: the map's grade error at the vehicle, a first-order Gauss-Markov process in
@@ -13,7 +14,7 @@ State x = [s, v] (paper), optionally extended by
 Process (Eq. 4, Euler, dt between IMU samples):
     s' = s + v dt
     v' = v + (a_sensor - b - g (p(s) + d)) dt + w dt
-    b' = b + w_b,   eps' = eps,   d' = phi d + w_d,  phi = exp(-v dt / L)
+    b' = b + r dt + w_b,   r' = r,   eps' = eps,   d' = phi d + w_d,  phi = exp(-v dt / L)
 Measurements:
     v_m     = (1 + eps) v + eta_v                                (Eq. 6)
     theta_m = asin(p(s - v tau) + d) + b / g + eta_theta        (Eqs. 6, 8)
@@ -56,6 +57,7 @@ class EkfNoise:
     initial_s_std_m: float = 0.5
     initial_v_std_mps: float = 0.5
     initial_bias_std_mps2: float = 0.1
+    initial_bias_rate_std_mps3: float = 1e-4  # MEMS drift: up to a few 1e-5 m/s^2 per s
     initial_eps_std: float = 0.01
 
     def __post_init__(self) -> None:
@@ -90,10 +92,10 @@ class GradeMapEKF:
         self.estimate_scale = estimate_scale
         self.estimate_grade_error = estimate_grade_error
         var = [noise.initial_s_std_m**2, noise.initial_v_std_mps**2]
-        self.i_b = self.i_eps = self.i_d = -1
+        self.i_b = self.i_r = self.i_eps = self.i_d = -1
         if estimate_bias:
-            self.i_b = len(var)
-            var.append(noise.initial_bias_std_mps2**2)
+            self.i_b, self.i_r = len(var), len(var) + 1
+            var += [noise.initial_bias_std_mps2**2, noise.initial_bias_rate_std_mps3**2]
         if estimate_scale:
             self.i_eps = len(var)
             var.append(noise.initial_eps_std**2)
@@ -111,6 +113,10 @@ class GradeMapEKF:
     @property
     def bias(self) -> float:
         return float(self.x[self.i_b]) if self.estimate_bias else 0.0
+
+    @property
+    def bias_rate(self) -> float:
+        return float(self.x[self.i_r]) if self.estimate_bias else 0.0
 
     @property
     def eps(self) -> float:
@@ -140,7 +146,9 @@ class GradeMapEKF:
         q_v = accel_std**2 * dt * dt
         if self.estimate_bias:
             F[IDX_V, self.i_b] = -dt
+            F[self.i_b, self.i_r] = dt
             Q[self.i_b, self.i_b] = nz.bias_rw_mps2_per_sqrt_s**2 * dt
+            self.x[self.i_b] += self.x[self.i_r] * dt
         if self.estimate_grade_error:
             F[IDX_V, self.i_d] = -G * dt
             phi = math.exp(-abs(v) * dt / nz.grade_corr_m)

@@ -5,6 +5,9 @@ just ended); wheel speeds update v_m at their rate and, through the inclination 
 theta_m every ``theta_every`` samples. Velocity integration runs beside it on the same
 wheel speeds. Stale wheel speeds leave the filter predicting only (flagged); a stale IMU
 makes the prediction assume constant speed with a larger process noise (flagged).
+Non-finite samples are refused and counted. With ``start = "global"`` no position is
+known: the profile matcher's whole-map search locates the vehicle first (``degraded``
+says ``locating`` until then). ``degraded(t)`` lists what the estimate is missing.
 """
 
 from __future__ import annotations
@@ -48,6 +51,8 @@ class Estimator:
     matcher: GradeProfileMatcher | None = field(default=None, init=False)
     odo: OdometryFilter | None = field(default=None, init=False)
     last_fix: Fix | None = None
+    located: bool = field(default=True, init=False)  # False: start = "global", not found yet
+    rejected: Counter[str] = field(default_factory=Counter)  # inputs refused (non-finite)
     accel_noise: WhiteNoiseMonitor = field(init=False)
     wheel_noise: WhiteNoiseMonitor = field(init=False)
 
@@ -77,6 +82,9 @@ class Estimator:
         self._theta_samples = 0
         self._speed_rejections = 0
         self._fix_rejections = 0
+        self.located = cfg.start == "known" or not self.map_aided
+        self._candidate_offset_m: float | None = None  # first global match, to be confirmed
+        self._ekf_started = False  # the EKF predicts from the first wheel speed on
 
     def _bias_correction(self, t: float) -> float:
         """The paper's calibrated bias b(t) = b0 + b1 t (only without the bias state)."""
@@ -87,20 +95,29 @@ class Estimator:
 
     def _predict_to(self, t: float, a_sensor: float | None) -> None:
         ekf = self.ekf
-        if ekf is None or self.t is None:
+        if ekf is None or self.t is None or not self._ekf_started:
             self.t = t if self.t is None else max(self.t, t)
             return
         dt = t - self.t
         if dt <= 0.0:
             return
         if dt > self.config.max_predict_s:
-            dt = self.config.max_predict_s  # a gap: do not run the model across it blind
+            # a gap in the inputs: bridge it at constant speed with the process noise of an
+            # unknown acceleration (the distance driven in it is not dropped), and apply
+            # the new sample's acceleration to the last max_predict_s only
+            self._predict_step(dt - self.config.max_predict_s, None)
+            dt = self.config.max_predict_s
+        self._predict_step(dt, a_sensor)
+        self.t = t
+
+    def _predict_step(self, dt: float, a_sensor: float | None) -> None:
+        ekf = self.ekf
+        assert ekf is not None
         if a_sensor is None:  # no accelerometer: constant speed, larger process noise
             p = float(ekf.map.grade_at(ekf.x[0]))
             a_sensor = G * p + ekf.bias
             ekf.P[1, 1] += (self.config.no_imu_accel_std_mps2 * dt) ** 2
         ekf.predict(dt, a_sensor, self.accel_noise.std)
-        self.t = t
 
     def imu_stale(self, t: float) -> bool:
         return t - self.t_imu > self.config.stale_after_s
@@ -109,6 +126,9 @@ class Estimator:
         return t - self.t_wheel > self.config.stale_after_s
 
     def on_accel(self, t: float, a_sensor: float) -> None:
+        if not (math.isfinite(t) and math.isfinite(a_sensor)):
+            self.rejected["non_finite_accel"] += 1
+            return
         a = a_sensor - self._bias_correction(t)
         if t - self.t_imu > self.config.stale_after_s:
             self.meter.reset()
@@ -120,6 +140,9 @@ class Estimator:
         self.t_imu = max(self.t_imu, t)
 
     def on_wheel_speed(self, t: float, v_m: float) -> None:
+        if not (math.isfinite(t) and math.isfinite(v_m)):
+            self.rejected["non_finite_wheel_speed"] += 1
+            return
         if t - self.t_wheel > self.config.stale_after_s:
             self.meter.reset()
         if v_m > self.config.moving_mps:
@@ -127,15 +150,24 @@ class Estimator:
         else:
             self.wheel_noise.break_sequence()
         dr = self.dead_reckoning
-        if dr.t is not None and t - dr.t > self.config.max_predict_s:
-            dr.t = None  # do not integrate across a gap in the wheel speeds
-        s_before, t_before = dr.s_m, dr.t
+        if dr.t is not None and t - dr.t > self.config.max_bridge_s:
+            dr.t = None  # do not integrate across a long gap in the wheel speeds
+        s_before, t_before, v_before = dr.s_m, dr.t, dr.v_mps
         dr.update(t, v_m)
         self.t_wheel = max(self.t_wheel, t)
         self.wheel_samples += 1
         if self.odo is not None:
             if t_before is not None and t > t_before:
-                self.odo.predict(dr.s_m - s_before, self.wheel_noise.std, t - t_before)
+                std = self.wheel_noise.std
+                gap = t - t_before
+                if gap > self.config.stale_after_s:
+                    # bridged by the trapezoid: its mean speed is off by up to |dv| / 2 and,
+                    # with an unknown acceleration of no_imu_accel_std in the gap, by about
+                    # that times gap / 2 more (each uniform)
+                    a_std = self.config.no_imu_accel_std_mps2
+                    uniform = 2.0 * math.sqrt(3.0)  # std of a uniform error of half-width x
+                    std = math.hypot(std, (v_m - v_before) / uniform, a_std * gap / uniform)
+                self.odo.predict(dr.s_m - s_before, std, t - t_before)
             self.meter.speed(t, v_m)
             theta = self.meter.theta
             if theta is not None and self._theta_due(t, self.odo.x[0]):
@@ -144,9 +176,10 @@ class Estimator:
         ekf = self.ekf
         if ekf is None:
             return
-        if self.t is None:  # first wheel speed: start the filter at the known position
+        if not self._ekf_started:  # first wheel speed: start the filter at its speed
             ekf.x[1] = v_m
             self.t = t
+            self._ekf_started = True
         self._predict_to(t, None if self.imu_stale(t) else self.a_last)
         force = self._speed_rejections >= self.config.gate_recovery
         self.last_v_innovation = inn = ekf.update_speed(v_m, self.wheel_noise.std, force)
@@ -159,7 +192,7 @@ class Estimator:
         theta = self.meter.theta
         if theta is not None and self._theta_due(t, ekf.x[0]):
             self._match(theta, v_m)
-            if not self.config.theta_updates:
+            if not self.config.theta_updates or not self.located:
                 return
             sensor_std = self.meter.noise_std(
                 self.accel_noise.std, self.wheel_noise.std, self._theta_period_s
@@ -175,7 +208,7 @@ class Estimator:
         sample, on the map; leaving the map is counted, not a crash)."""
         if self.imu_stale(t) or self.wheel_samples % self.config.theta_every:
             return False
-        if self.grade_map is not None and not self.grade_map.contains(s):
+        if self.located and self.grade_map is not None and not self.grade_map.contains(s):
             self.left_map += 1
             return False
         return True
@@ -190,7 +223,9 @@ class Estimator:
             return
         odo = self.dead_reckoning.s_m
         self.matcher.add(odo - v_m * self.meter.delay_s, theta)
-        if self.matcher.due():
+        if self.matcher.due() and not self.located:
+            self._locate(odo, filt)
+        elif self.matcher.due():
             s_std = math.sqrt(max(filt.P[0, 0], 0.0))
             fix = self.matcher.match(odo, float(filt.x[0]), s_std, filt.eps)
             if fix is not None:
@@ -199,6 +234,27 @@ class Estimator:
                 inn = filt.update_position(fix.shift_m, fix.std_m, force)
                 self._fix_rejections = 0 if inn.accepted else self._fix_rejections + 1
                 self._count("position_fix", inn)
+
+    def _locate(self, odo: float, filt: GradeMapEKF | OdometryFilter) -> None:
+        """Global start: a whole-map match of the inclination window; a position is taken
+        once two matches in a row (``every_m`` apart) agree on where the odometer started."""
+        assert self.matcher is not None
+        fix = self.matcher.match_global(odo, filt.eps)
+        if fix is None:
+            return
+        self.updates["global_match"] += 1
+        offset = fix.shift_m - odo / (1.0 + filt.eps)  # the road position of odometer 0
+        previous, self._candidate_offset_m = self._candidate_offset_m, offset
+        tolerance = max(self.config.matching.every_m * 0.025, 2.0 * fix.std_m)
+        if previous is None or abs(offset - previous) > tolerance:
+            return
+        self.last_fix = fix
+        filt.x[0] = fix.shift_m
+        filt.P[0, :] = 0.0
+        filt.P[:, 0] = 0.0
+        # known only as well as the two matches were checked to agree
+        filt.P[0, 0] = max(fix.std_m, tolerance) ** 2
+        self.located = True
 
     def _theta_std(self, theta: float, sensor_std: float) -> float:
         """theta_m noise per update: covariance matching on the innovations (the map's
@@ -224,11 +280,26 @@ class Estimator:
         """A map-aided estimate (EKF or map odometry) is running beside dead reckoning."""
         return self.ekf is not None or self.odo is not None
 
+    def degraded(self, t: float) -> tuple[str, ...]:
+        """What the estimate is missing at t (empty: nothing): stale wheel speeds or IMU
+        (the filter predicts only), a global start not located yet, off the map's range."""
+        flags = []
+        if self.wheels_stale(t):
+            flags.append("wheels_stale")
+        if self.imu_stale(t):
+            flags.append("imu_stale")
+        if not self.located:
+            flags.append("locating")
+        elif self.grade_map is not None and not self.grade_map.contains(self.estimate(t).s_m):
+            flags.append("off_map")
+        return tuple(flags)
+
     def mode(self, t: float) -> EstimatorMode:
+        if not self.map_aided or not self.located:
+            return EstimatorMode.DEAD_RECKONING  # the odometer only: no map position yet
         if self.odo is not None:
             return EstimatorMode.MAP_ODOMETRY
-        if self.ekf is None:
-            return EstimatorMode.DEAD_RECKONING
+        assert self.ekf is not None
         if self.wheels_stale(t):
             return EstimatorMode.EKF_PREDICT_ONLY
         return EstimatorMode.EKF
@@ -243,7 +314,7 @@ class Estimator:
                 t,
                 float(self.odo.x[0]) + v * dt,
                 v,
-                float(self.odo.P[0, 0]) + var_v * dt * dt,
+                self._position_var(float(self.odo.P[0, 0]) + var_v * dt * dt),
                 math.nan,
                 var_v,
                 self.mode(t),
@@ -260,8 +331,14 @@ class Estimator:
             t,
             float(x[0] + x[1] * dt),
             float(x[1]),
-            float(p_ss),
+            self._position_var(float(p_ss)),
             float(P[0, 1] + dt * P[1, 1]),
             float(P[1, 1]),
             self.mode(t),
         )
+
+    def _position_var(self, p_ss: float) -> float:
+        """Before a global start has located the vehicle, anywhere on the map."""
+        if self.located or self.grade_map is None:
+            return p_ss
+        return max(p_ss, self.grade_map.length_m**2 / 12.0)

@@ -37,6 +37,7 @@ class MatchConfig:
     max_search_m: float = 500.0
     step_m: float = 0.5
     every_m: float = 200.0  # distance driven between fixes
+    global_step_m: float = 2.0  # shift grid of the whole-map search (no position known)
     min_grade_std: float = 0.01  # a flatter stretch gives no fix
     ambiguity_ratio: float = 1.5  # second-best minimum must be this much worse
     map_grade_std: float = 0.008  # the map's grade error (2 m RMSE elevation data)
@@ -89,15 +90,42 @@ class GradeProfileMatcher:
         error eps (odometer distance = (1 + eps) road distance): over a 400 m window a
         0.5 % scale error would otherwise move the fix by a metre."""
         c = self.config
+        grid, measured = self._measured()
+        search = min(max(c.search_m, 4.0 * s_std), c.max_search_m)
+        shifts = np.arange(-search, search + 1e-9, c.step_m)
+        road = s_est_now - (s_odo_now - grid) / (1.0 + eps)
+        return self._best_shift(grid, measured, road, shifts, c.step_m, eps)
+
+    def match_global(self, s_odo_now: float, eps: float = 0.0) -> Fix | None:
+        """Coarse search over the whole map when no position is known at all (beyond the
+        paper): the measured window is slid along every position of the map on a
+        ``global_step_m`` grid. The fix's ``shift_m`` is then the position now (the shift
+        of an estimate of 0); the same ambiguity, edge and flatness tests apply, so a
+        road that repeats itself gives no fix until a distinctive stretch is seen."""
+        c = self.config
+        grid, measured = self._measured()
+        road = -(s_odo_now - grid) / (1.0 + eps)  # the window, ending at 0
+        first = self.grade_map.s_min - float(road[0]) + 1e-6  # inside despite rounding
+        shifts = np.arange(first, self.grade_map.s_max - 1e-6, c.global_step_m)
+        if shifts.size < 3:
+            return None
+        return self._best_shift(grid, measured, road, shifts, c.global_step_m, eps)
+
+    def _measured(self) -> tuple[Array, Array]:
+        """The window's inclination on a uniform odometer grid, its mean removed."""
+        c = self.config
         self._last_fix_s = self._s[-1]
         s_buf = np.fromiter(self._s, float)
         th_buf = np.fromiter(self._theta, float)
         grid = np.arange(s_buf[-1] - c.window_m, s_buf[-1] + 1e-9, c.spacing_m)
         measured = np.interp(grid, s_buf, th_buf)
-        measured -= measured.mean()
-        search = min(max(c.search_m, 4.0 * s_std), c.max_search_m)
-        shifts = np.arange(-search, search + 1e-9, c.step_m)
-        road = s_est_now - (s_odo_now - grid) / (1.0 + eps)
+        return grid, measured - measured.mean()
+
+    def _best_shift(
+        self, grid: Array, measured: Array, road: Array, shifts: Array, step: float, eps: float
+    ) -> Fix | None:
+        """The least-squares shift of the map profile along ``road`` onto ``measured``."""
+        c = self.config
         where = road[None, :] + shifts[:, None]
         if where.min() < self.grade_map.s_min or where.max() > self.grade_map.s_max:
             return None
@@ -125,7 +153,7 @@ class GradeProfileMatcher:
         a, b, d = ssd[k - 1], ssd[k], ssd[k + 1]
         denom = a - 2.0 * b + d
         frac = 0.5 * (a - d) / denom if denom > 0 else 0.0
-        shift = float(shifts[k] + frac * c.step_m)
+        shift = float(shifts[k] + frac * step)
         n = grid.size
         resid_var = float(ssd[k]) / max(n - 2, 1)
         slope = np.gradient(profile[k], c.spacing_m / (1.0 + eps))

@@ -33,6 +33,7 @@ class StreamingLowPass:
     _sos: np.ndarray = field(init=False, repr=False)
     _z: list[list[float]] = field(init=False, repr=False)
     _primed: bool = field(default=False, init=False)
+    _group_delay_s: float = field(default=0.0, init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.cutoff_hz < 0.5 * self.rate_hz:
@@ -42,13 +43,14 @@ class StreamingLowPass:
         self._sos = signal.butter(self.order, self.cutoff_hz, fs=self.rate_hz, output="sos")
         self._z = [[0.0, 0.0] for _ in range(self._sos.shape[0])]
         self._coef = [tuple(float(c) for c in row) for row in self._sos]
+        b, a = signal.sos2tf(self._sos)
+        _, gd = signal.group_delay((b, a), w=[1e-4], fs=self.rate_hz)
+        self._group_delay_s = float(gd[0]) / self.rate_hz  # fixed by the design
 
     @property
     def group_delay_s(self) -> float:
         """Low-frequency group delay of the filter (its lag for slow signals)."""
-        b, a = signal.sos2tf(self._sos)
-        _, gd = signal.group_delay((b, a), w=[1e-4], fs=self.rate_hz)
-        return float(gd[0]) / self.rate_hz
+        return self._group_delay_s
 
     def impulse_response(self) -> np.ndarray:
         n = int(40 * self.rate_hz / self.cutoff_hz)

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from vehicle_stack.errors import InputError
+
 DEFAULT_OUT = Path("out/experiments")
 
 
@@ -31,7 +33,20 @@ EXPERIMENTS: dict[str, Experiment] = {
     "paper-offset": Experiment(
         "paper_offset", "energy with the true position vs 60 m ahead; truth/estimate/DR"
     ),
+    "global-start": Experiment(
+        "global_start", "no position known: whole-map match, distance to lock and to < 5 m"
+    ),
 }
+
+
+def output_and_runs(out_dir: Path, name: str, runs: int | None, default: int) -> tuple[Path, int]:
+    """An experiment's own folder below ``out_dir`` (created) and its number of runs."""
+    n = default if runs is None else runs
+    if n < 1:
+        raise InputError("--runs must be >= 1")
+    folder = out_dir / name
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder, n
 
 
 def run_experiment(name: str, out_dir: Path, runs: int | None = None) -> dict[str, Any]:

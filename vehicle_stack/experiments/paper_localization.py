@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from vehicle_stack.config import Config, EstimatorConfig
-from vehicle_stack.errors import InputError
+from vehicle_stack.experiments import output_and_runs
 from vehicle_stack.replay import resolve_inputs, run_replay
 from vehicle_stack.sim.export import simulate_to_log
 
@@ -21,11 +21,7 @@ PAPER_MEAN = {"rmse_vi_m": 0.83, "rmse_ekf_m": 0.14}
 
 
 def run(out_dir: Path, runs: int | None) -> dict[str, Any]:
-    n = 10 if runs is None else runs
-    if n < 1:
-        raise InputError("--runs must be >= 1")
-    out_dir = out_dir / NAME
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir, n = output_and_runs(out_dir, NAME, runs, 10)
     default = Config()
     paper = Config(estimator=EstimatorConfig(kind="ekf", map_matching=False))
     rows = []

@@ -36,17 +36,28 @@ def _point(p: dp.Profile, base: dp.Profile) -> dict[str, float]:
     }
 
 
-def _interp_gamma(sweep: list[dict[str, Any]], time_pct: float) -> dict[str, float] | None:
-    """gamma (log-linear) and saving where the sweep's trip-time increase is ``time_pct``."""
-    pts = sorted(sweep, key=lambda r: r["trip_time_increase_pct"])
+def _front_at(
+    grid: dp.StageGrid, base: dp.Profile, sweep: list[dict[str, Any]], time_pct: float
+) -> dict[str, float] | None:
+    """The point of the Pareto front with this trip-time increase: gamma bisected (in log)
+    between the two sweep points around it until the plan's increase is within 0.05 % of
+    it (the increase falls as gamma grows); None outside the sweep."""
+    pts = sorted(sweep, key=lambda r: r["gamma"])
     for lo, hi in itertools.pairwise(pts):
-        t0, t1 = lo["trip_time_increase_pct"], hi["trip_time_increase_pct"]
-        if t0 <= time_pct <= t1 and t1 > t0:
-            w = (time_pct - t0) / (t1 - t0)
-            g = math.exp((1 - w) * math.log(lo["gamma"]) + w * math.log(hi["gamma"]))
-            e = (1 - w) * lo["energy_saving_pct"] + w * hi["energy_saving_pct"]
-            return {"trip_time_increase_pct": time_pct, "gamma": g, "energy_saving_pct": e}
-    return None
+        if hi["trip_time_increase_pct"] <= time_pct <= lo["trip_time_increase_pct"]:
+            break
+    else:
+        return None
+    g_lo, g_hi = math.log(lo["gamma"]), math.log(hi["gamma"])
+    point = lo
+    for _ in range(30):
+        g = 0.5 * (g_lo + g_hi)
+        point = {"gamma": math.exp(g), **_point(dp.solve(grid, math.exp(g)).profile, base)}
+        err = point["trip_time_increase_pct"] - time_pct
+        if abs(err) < 0.05:
+            break
+        g_lo, g_hi = (g, g_hi) if err > 0 else (g_lo, g)
+    return point
 
 
 def run(out_dir: Path, runs: int | None = None, route: str = DEFAULT_ROUTE) -> dict[str, Any]:
@@ -129,7 +140,8 @@ def run(out_dir: Path, runs: int | None = None, route: str = DEFAULT_ROUTE) -> d
         "power_billed_at": "mean step speed (v + v_next) / 2",
         "rows": rows,
         "acceptance": acceptance,
-        "paper_time_increase_at": _interp_gamma(sweep, -PAPER_IMPROVEMENT[10.0][1]),
+        "paper_time_increase_at": _front_at(grid, base, sweep, -PAPER_IMPROVEMENT[10.0][1]),
+        "front_at_30_pct_time_increase": _front_at(grid, base, sweep, 30.0),
         "sweep": sweep,
         "solve_s": solve_s,
         "pareto_png": str(pareto),

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -44,6 +45,7 @@ from vehicle_stack.pipeline import Pipeline
 from vehicle_stack.planning import dp
 from vehicle_stack.planning.reference import Plan, References
 from vehicle_stack.planning.route import Route
+from vehicle_stack.sim.faults import Delivery, Fault, FaultInjector
 from vehicle_stack.sim.plant import grade_lookup, plant_step
 from vehicle_stack.sim.run import PLANT_DT
 from vehicle_stack.sim.scenarios import (
@@ -195,12 +197,16 @@ def run_closed_loop(
     s_end: float | None = None,
     drop_wheels: tuple[float, float] | None = None,
     max_duration_s: float | None = None,
+    faults: FaultInjector | None = None,
+    publish: Callable[[str, object], None] | None = None,
 ) -> ClosedLoopRun:
     """Drive the scenario's route with the stack in the loop.
 
     ``s_start``/``s_end``: a stretch of the route (the plant starts at s_start at the
     plan's speed there, the estimator knows s_start; the run ends when s_end is passed).
     ``drop_wheels``: plant times (from, to) in which the wheel-speed frames are lost.
+    ``faults``: sensor and frame faults (``sim/faults.py``) on the way to the stack.
+    ``publish``: the stack's telemetry callback (topic, message), as replay's.
     """
     if position not in POSITION_SOURCES:
         raise InputError(f"position {position!r} is not one of {', '.join(POSITION_SOURCES)}")
@@ -215,11 +221,15 @@ def run_closed_loop(
     if s0 != config.estimator.s0_m:
         config = replace(config, estimator=replace(config.estimator, s0_m=s0))
     truth_clock = _TruthClock()
+    if drop_wheels is not None:
+        dropout = Fault("wheel_dropout", drop_wheels[0], drop_wheels[1])
+        faults = FaultInjector((*(faults.faults if faults else ()), dropout))
+    inject = faults or FaultInjector(())
     pipeline: Pipeline
     if position == "estimate" and offset_m == 0.0:
-        pipeline = Pipeline(config, codec, scenario.prior_map, refs)
+        pipeline = Pipeline(config, codec, scenario.prior_map, refs, publish)
     else:
-        pipeline = _OverridePipeline(config, codec, scenario.prior_map, refs)
+        pipeline = _OverridePipeline(config, codec, scenario.prior_map, refs, publish)
         override = _PositionOverride(pipeline.estimator, position, truth_clock, offset_m)
         pipeline.estimator = override  # type: ignore[assignment]
 
@@ -275,32 +285,34 @@ def run_closed_loop(
         vs.append(v)
         us.append(u)
         truth_clock.t_plant, truth_clock.s, truth_clock.v = t_end, s, v
-        step_frames: list[tuple[float, int, can.Message]] = []
+        step_frames: list[tuple[float, int, Delivery]] = []
         kk = k + 1
         if kk % imu_every == 0:
             a_s = accelerometer(m, np.array([t_end]), np.array([a]), np.array([g]), rng_imu)
             ts_f = stamp(t_end, 0.001)
-            vals = {"ACCEL_LONG": float(a_s[0]), "ACCEL_VERT": 9.81}
-            step_frames.append((ts_f, 1, codec.frame("VS_IMU", vals, counters[0], ts_f)))
+            vals = {"ACCEL_LONG": inject.accel(t_end, float(a_s[0])), "ACCEL_VERT": 9.81}
+            frame = codec.frame("VS_IMU", vals, counters[0], ts_f)
+            step_frames.append((ts_f, 1, Delivery("imu", frame)))
             counters[0] += 1
         if kk % wheel_every == 0:
-            w = wheel_speeds(m, np.array([v]), rng_wheel)[0]
+            w = inject.wheels(t_end, wheel_speeds(m, np.array([v]), rng_wheel)[0], u)
             ts_f = stamp(t_end, 0.003)
             vals = dict(zip(WHEEL_NAMES, (float(x) for x in w), strict=True))
             frame = codec.frame("VS_WHEEL_SPEEDS", vals, counters[1], ts_f)
+            step_frames.append((ts_f, 0, Delivery("wheel", frame)))
             counters[1] += 1
-            if drop_wheels is None or not drop_wheels[0] <= t_end < drop_wheels[1]:
-                step_frames.append((ts_f, 0, frame))
         if kk % ref_every == 0:
             ts_f = stamp(t_end, 0.005)
             vals = {"REF_DISTANCE": s, "REF_SPEED": v, "REF_VALID": 1}
-            step_frames.append((ts_f, 2, codec.frame("VS_REF_POSITION", vals, counters[2], ts_f)))
+            frame = codec.frame("VS_REF_POSITION", vals, counters[2], ts_f)
+            step_frames.append((ts_f, 2, Delivery("ref", frame)))
             counters[2] += 1
         step_frames.sort(key=lambda f: (f[0], f[1]))
-        for ts_f, _, frame in step_frames:
+        delivered = inject.frames(t_end, start + t_end, [d for _, _, d in step_frames])
+        for frame in delivered:
             if t0_abs is None:
-                t0_abs = ts_f
-                truth_clock.offset_s = ts_f - start
+                t0_abs = frame.timestamp
+                truth_clock.offset_s = frame.timestamp - start
             out_frames.append(frame)
             for sent in pipeline.process(frame):
                 sent.is_rx = False

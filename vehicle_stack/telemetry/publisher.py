@@ -7,6 +7,10 @@ half of them at full rate). A missing peer is fine: publishing into nothing is a
 
 ``lossless=True`` (offline replay with ``--record`` only) makes a full queue wait instead
 of dropping, so that a replay faster than real time is recorded completely.
+
+``log_path``: the same thread also appends the messages of ``log_topics`` (the health by
+default) to a JSON-lines file, one ``{"topic": ..., "payload": ...}`` per line, flushed per
+line (``run --health-log``); ``zenoh_on=False`` writes only that file.
 """
 
 from __future__ import annotations
@@ -17,10 +21,12 @@ import threading
 import time
 from collections import Counter, deque
 from collections.abc import Sequence
+from pathlib import Path
 
 import zenoh
 
 from vehicle_stack.config import Config
+from vehicle_stack.errors import InputError
 from vehicle_stack.telemetry.schemas import TOPICS, key_expr, to_payload
 from vehicle_stack.telemetry.zenoh_conf import zenoh_config
 
@@ -39,6 +45,9 @@ class TelemetryPublisher:
         key_root: str = "vehicle",
         lossless: bool = False,
         topics: Sequence[str] = TOPICS,
+        log_path: Path | None = None,
+        log_topics: Sequence[str] = ("health",),
+        zenoh_on: bool = True,
     ) -> None:
         self.vehicle_id = vehicle_id
         self.lossless = lossless
@@ -52,17 +61,23 @@ class TelemetryPublisher:
         self._items: deque[tuple[str, object]] = deque()
         self._submitted = 0
         self._done = 0
-        self._session = zenoh.open(zenoh_config(listen, connect))
+        self._session = zenoh.open(zenoh_config(listen, connect)) if zenoh_on else None
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._key_root = key_root
-        for topic in topics:
-            self._declare(topic)
+        if self._session is not None:
+            for topic in topics:
+                self._declare(topic)
+        self._log_topics = frozenset(log_topics)
+        # without Zenoh only the logged topics have anywhere to go
+        self._only = None if self._session is not None else self._log_topics
+        self._log = log_path.open("a", encoding="utf-8") if log_path is not None else None
         self._closed = False
         self._stopping = False
         self._thread = threading.Thread(target=self._run, name="telemetry", daemon=True)
         self._thread.start()
 
     def _declare(self, topic: str) -> zenoh.Publisher:
+        assert self._session is not None
         pub = self._session.declare_publisher(
             key_expr(self.vehicle_id, topic, self._key_root),
             congestion_control=zenoh.CongestionControl.BLOCK,
@@ -73,7 +88,7 @@ class TelemetryPublisher:
     # -- control thread ------------------------------------------------------------------
     def publish(self, topic: str, msg: object) -> None:
         """Enqueue; never waits (unless lossless). Safe to call after close (no-op)."""
-        if self._closed:
+        if self._closed or (self._only is not None and topic not in self._only):
             return
         if len(self._items) >= self.queue_size:
             if not self.lossless:
@@ -98,9 +113,13 @@ class TelemetryPublisher:
                 payload = to_payload(msg)
                 if topic == "health":
                     payload["telemetry_dropped"] = self.dropped
-                data = json.dumps(payload, separators=(",", ":")).encode()
-                pub = self._publishers.get(topic) or self._declare(topic)
-                pub.put(data)
+                data = json.dumps(payload, separators=(",", ":"))
+                if self._log is not None and topic in self._log_topics:
+                    self._log.write(f'{{"topic":{json.dumps(topic)},"payload":{data}}}\n')
+                    self._log.flush()
+                if self._session is not None:
+                    pub = self._publishers.get(topic) or self._declare(topic)
+                    pub.put(data.encode())
                 self.published[topic] += 1
             except Exception:  # a bad message must not kill the publisher thread
                 self.errors += 1
@@ -117,7 +136,9 @@ class TelemetryPublisher:
 
     def query(self, key: str, timeout_s: float = 1.0) -> list[bytes]:
         """Payloads of the replies to a Zenoh query (e.g. the recorder's counts)."""
-        out = []
+        out: list[bytes] = []
+        if self._session is None:
+            return out
         for reply in self._session.get(key, timeout=timeout_s):
             if reply.ok is not None:
                 out.append(reply.ok.payload.to_bytes())
@@ -126,7 +147,7 @@ class TelemetryPublisher:
     def matched(self) -> bool:
         """Every declared publisher has a matching subscriber (e.g. the recorder)."""
         # a MatchingStatus at run time (the stubs say bool): accept both
-        return all(
+        return bool(self._publishers) and all(
             bool(getattr(p.matching_status, "matching", p.matching_status))
             for p in self._publishers.values()
         )
@@ -138,6 +159,11 @@ class TelemetryPublisher:
                 return True
             time.sleep(0.02)
         return self.matched()
+
+    @property
+    def submitted(self) -> int:
+        """Messages queued so far (dropped ones are not)."""
+        return self._submitted
 
     @property
     def count(self) -> int:
@@ -155,7 +181,10 @@ class TelemetryPublisher:
         for pub in self._publishers.values():
             pub.undeclare()
         self._publishers.clear()
-        self._session.close()
+        if self._session is not None:
+            self._session.close()
+        if self._log is not None:
+            self._log.close()
 
     def __enter__(self) -> TelemetryPublisher:
         return self
@@ -164,19 +193,31 @@ class TelemetryPublisher:
         self.close()
 
 
-def make_publisher(config: Config) -> TelemetryPublisher | None:
-    """The live stack's publisher from the config's ``[telemetry]`` (None: turned off)."""
+def make_publisher(config: Config, log_path: Path | None = None) -> TelemetryPublisher | None:
+    """The live stack's publisher from the config's ``[telemetry]`` (None: turned off and
+    no health log)."""
     tel = config.telemetry
-    if not tel.enabled:
+    if not tel.enabled and log_path is None:
         return None
-    try:
+    if log_path is not None:
+        try:
+            log_path.open("a").close()
+        except OSError as exc:
+            raise InputError(f"{log_path}: cannot write the health log: {exc}") from None
+
+    def publisher(zenoh_on: bool) -> TelemetryPublisher:
         return TelemetryPublisher(
             config.vehicle_id,
             listen=tel.listen,
             connect=tel.connect,
             queue_size=tel.queue_size,
             key_root=tel.key_root,
+            log_path=log_path,
+            zenoh_on=zenoh_on,
         )
+
+    try:
+        return publisher(tel.enabled)
     except Exception as exc:  # zenoh raises ZError; telemetry must never stop the stack
-        logging.getLogger(__name__).warning("telemetry off: cannot open Zenoh: %s", exc)
-        return None
+        log.warning("telemetry off: cannot open Zenoh: %s", exc)
+        return publisher(False) if log_path is not None else None

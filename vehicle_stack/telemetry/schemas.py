@@ -33,6 +33,16 @@ _INT = {"type": "integer"}
 _STR = {"type": "string"}
 _BOOL = {"type": "boolean"}
 _NUM_LIST = {"type": "array", "items": _NUM}
+_OPT_STR = {"type": ["string", "null"]}
+# the estimated state with its covariance (row-major 2x2) and sigma_s = sqrt(p_ss)
+_STATE = {k: _NUM for k in ("s_m", "v_mps", "p_ss", "p_sv", "p_vv", "sigma_s_m")}
+_COUNTS = {"type": "object", "additionalProperties": _INT}
+_LATENCY = {
+    "type": "object",
+    "description": "microseconds over the health period (null: no samples)",
+    "properties": {"n": _INT, "p50_us": _NUM, "p99_us": _NUM, "max_us": _NUM},
+    "required": ["n", "p50_us", "p99_us", "max_us"],
+}
 
 
 def _schema(title: str, description: str, props: dict[str, Any], required: list[str]) -> dict:
@@ -75,12 +85,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "vehicle_stack.Estimate",
         "Estimated [s, v], covariance, mode, dead reckoning beside it, last innovations",
         {
-            "s_m": _NUM,
-            "v_mps": _NUM,
-            "p_ss": _NUM,
-            "p_sv": _NUM,
-            "p_vv": _NUM,
-            "sigma_s_m": _NUM,
+            **_STATE,
             "mode": _STR,
             "s_dead_reckoning_m": _NUM,
             "innovations": {
@@ -130,18 +135,60 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     ),
     "health": _schema(
         "vehicle_stack.Health",
-        "Stack health at the status rate",
+        "Stack health at the status rate (1 Hz): counts since the start; rates, latency and "
+        "solve-time percentiles over the period since the previous health message",
         {
             "state": _STR,
             "estimator_mode": _STR,
             "frames": _INT,
             "frames_used": _INT,
-            "frames_rejected": {"type": "object", "additionalProperties": _INT},
+            "frames_rejected": _COUNTS,
+            "input_rate_hz": {"type": "object", "additionalProperties": _NUM},
+            "counter_gaps": _COUNTS,
+            "estimate": {"type": "object", "properties": _STATE, "required": list(_STATE)},
+            "command_mode": _OPT_STR,
+            "solver_status": _OPT_STR,
             "solver_failures": _INT,
+            "solve": _LATENCY,
+            "compute_latency": _LATENCY,
+            "loop_latency": _LATENCY,
+            "bus": {
+                "type": ["object", "null"],
+                "description": "live only (null in replay)",
+                "properties": {
+                    "state": {"enum": ["ok", "error", "down"]},
+                    "link_up": {"type": ["boolean", "null"]},
+                    "errors": _COUNTS,
+                    "down_events": _INT,
+                    "down_s": _NUM,
+                    "suppressed_frames": _INT,
+                    "sent": _INT,
+                    "received": _INT,
+                },
+                "required": ["state", "errors", "down_events", "suppressed_frames"],
+            },
             "timestamp_gaps": _INT,
             "telemetry_dropped": _INT,
+            "faults": {
+                "type": "array",
+                "items": _STR,
+                "description": "input faults active now (monitor.FAULT_BITS; FAULT_FLAGS bits)",
+            },
+            "fault_events": _COUNTS,
+            "clock_steps": _INT,
         },
-        ["state", "estimator_mode", "frames", "frames_used", "frames_rejected"],
+        [
+            "state",
+            "estimator_mode",
+            "frames",
+            "frames_used",
+            "frames_rejected",
+            "input_rate_hz",
+            "estimate",
+            "solve",
+            "loop_latency",
+            "bus",
+        ],
     ),
 }
 

@@ -1,0 +1,136 @@
+"""Replay modes: --skip-bad resumes past bad records in every text format, --realtime
+paces the frames at their log times, and --interface/--channel sends the stack's frames
+on a real python-can bus; all give the same commands as the plain replay."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import threading
+import time
+from pathlib import Path
+
+import can
+import pytest
+from conftest import REPLAY_DIR
+from test_bad_input import with_sidecars
+
+from vehicle_stack.cli import main
+from vehicle_stack.logs import read_log, write_log
+
+PAPER = REPLAY_DIR / "paper-sim.log"
+
+
+def corrupt(line: str, name: str) -> str:
+    """A frame line as a crash or a bad copy leaves it: cut short (CSV), or with a broken
+    hex byte (the other formats; python-can's ASC and TRC readers pass over short lines)."""
+    if ".csv" in name:
+        return line[: len(line) // 2] + "\n"
+    return line[:-6] + "zz" + line[-4:]
+
+
+def first_frames(seconds: float) -> list[can.Message]:
+    frames = []
+    for f in read_log(PAPER):
+        if frames and f.timestamp - frames[0].timestamp > seconds:
+            break
+        frames.append(f)
+    return frames
+
+
+def short_log(tmp_path: Path, name: str, seconds: float) -> tuple[Path, list[can.Message]]:
+    """The first seconds of the bundled paper-sim drive as ``tmp_path/name``, sidecars beside."""
+    frames = first_frames(seconds)
+    log = with_sidecars(tmp_path, name)
+    write_log(log, frames)
+    return log, frames
+
+
+def replay(capsys: pytest.CaptureFixture[str], *args: str) -> dict:
+    assert main(["replay", *args, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("name", ["x.log", "x.asc", "x.csv", "x.trc", "x.log.gz", "x.asc.gz"])
+def test_skip_bad_resumes_after_garbage_lines(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    clean, frames = short_log(tmp_path, name, 4.0)
+    text = gzip.decompress(clean.read_bytes()) if name.endswith(".gz") else clean.read_bytes()
+    lines = text.decode().splitlines(keepends=True)
+    # bad copies of frame lines at a third, two thirds and near the end: each skipped
+    n = len(lines)
+    at = sorted({n // 3, 2 * n // 3, n - 1}, reverse=True)
+    for pos in at:
+        lines.insert(pos, corrupt(lines[pos - 1], name))
+    dirty = with_sidecars(tmp_path, "dirty" + name[1:])
+    body = "".join(lines).encode("utf-8", "surrogateescape")
+    dirty.write_bytes(gzip.compress(body) if name.endswith(".gz") else body)
+
+    ref = replay(capsys, str(clean))
+    assert main(["replay", str(dirty), "--json"]) == 2
+    capsys.readouterr()
+    r = replay(capsys, str(dirty), "--skip-bad")
+    assert r["records_skipped"] == 3
+    assert r["frames"] == ref["frames"] == len(frames)
+    assert r["commands_sha256"] == ref["commands_sha256"]
+    assert [s["line"] for s in r["skipped_records"]] == [p + 1 + i for i, p in enumerate(at[::-1])]
+
+
+def test_skip_bad_in_a_binary_log_ends_at_the_bad_record(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log, frames = short_log(tmp_path, "x.blf", 10.0)
+    data = log.read_bytes()
+    log.write_bytes(data[: len(data) * 2 // 3])  # truncated: a BLF cannot resync
+    assert main(["replay", str(log), "--json"]) == 2
+    capsys.readouterr()
+    r = replay(capsys, str(log), "--skip-bad")
+    assert r["records_skipped"] == 1
+    assert 0 < r["frames"] < len(frames)
+    assert r["skipped_records"][0]["line"] is None
+
+
+def test_realtime_replay_onto_a_bus_sends_the_same_commands_at_log_pace(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log, frames = short_log(tmp_path, "x.log", 2.0)
+    duration = frames[-1].timestamp - frames[0].timestamp
+    fast = replay(capsys, str(log), "--out-log", str(tmp_path / "fast.log"))
+
+    received: list[can.Message] = []
+    stop = threading.Event()
+    with can.Bus(interface="virtual", channel="hil-test", receive_own_messages=False) as peer:
+
+        def listen() -> None:
+            while not stop.is_set():
+                m = peer.recv(timeout=0.05)
+                if m is not None:
+                    received.append(m)
+
+        listener = threading.Thread(target=listen)
+        listener.start()
+        t0 = time.perf_counter()
+        try:
+            r = replay(
+                capsys, str(log), "--realtime", "--interface", "virtual", "--channel", "hil-test"
+            )
+        finally:
+            wall = time.perf_counter() - t0
+            time.sleep(0.2)
+            stop.set()
+            listener.join()
+    assert r["realtime"] is True
+    assert wall >= 0.9 * duration  # paced, not as fast as possible
+    assert r["commands_sha256"] == fast["commands_sha256"]
+    assert r["bus"]["errors"] == {} and r["bus"]["suppressed_frames"] == 0
+    expected = list(read_log(tmp_path / "fast.log"))
+    assert r["bus"]["sent"] == len(expected) == len(received)
+    assert [(m.arbitration_id, bytes(m.data)) for m in received] == [
+        (m.arbitration_id, bytes(m.data)) for m in expected
+    ]
+
+
+def test_a_bus_needs_both_interface_and_channel(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replay", str(PAPER), "--interface", "virtual", "--json"]) == 2
+    assert "--channel" in capsys.readouterr().err
