@@ -16,6 +16,7 @@ import pytest
 from conftest import (
     BUNDLED_PAPER_LOG,
     DBC_PATH,
+    REPLAY_DIR,
     PaperTruth,
     ReplayRun,
     SimulatedLog,
@@ -315,3 +316,38 @@ def test_entry_points_and_exit_codes(tmp_path: Path) -> None:
     assert len(err) == 1, bad.stderr
     assert err[0].startswith("vehicle-stack: ") and str(bad_config) in err[0]
     assert "Traceback" not in bad.stderr
+
+
+def test_a_bounded_history_keeps_memory_flat_and_the_metrics_equal() -> None:
+    """A live run keeps only the last commands, solve times and reference errors; its
+    running metrics (RMSE, final, max error, counts) equal those of a replay keeping all."""
+    from vehicle_stack.can.codec import Codec
+    from vehicle_stack.can.profile import load_profile
+    from vehicle_stack.grade_map import GradeMap
+    from vehicle_stack.logs import read_log
+    from vehicle_stack.pipeline import Pipeline
+    from vehicle_stack.planning.route import Route
+    from vehicle_stack.replay import read_manifest
+
+    log = REPLAY_DIR / "paper-sim.log"
+    manifest = read_manifest(log)
+    gm = GradeMap.load_csv(REPLAY_DIR / manifest["map"])
+    refs = References(Route.load_csv(REPLAY_DIR / manifest["route"]), gm, None)
+    codec = Codec(load_profile("vehicle_stack"))
+    full = Pipeline(Config(), codec, gm, refs)
+    bounded = Pipeline(Config(), codec, gm, refs, history=50)
+    for frame in read_log(log):
+        if frame.timestamp - 1.78e9 > 60.0:
+            break
+        sent = [full.process(frame), bounded.process(frame)]
+        a, b = ([(m.timestamp, m.arbitration_id, bytes(m.data)) for m in out] for out in sent)
+        assert a == b
+    assert len(bounded.commands) == len(bounded.solve_ns) == 50
+    assert len(bounded.ekf_errors.errors) == 50
+    assert bounded.n_commands == full.n_commands == len(full.commands) > 250
+    assert bounded.ekf_errors.summary() == full.ekf_errors.summary()
+    assert bounded.dr_errors.summary() == full.dr_errors.summary()
+    key = [
+        [(c.t, c.force_n, c.mode, c.v_mps) for c in cs] for cs in (bounded.commands, full.commands)
+    ]
+    assert key[0] == key[1][-50:]  # the last ones (solve_us is wall time: not compared)

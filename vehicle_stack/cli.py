@@ -23,6 +23,9 @@ from vehicle_stack.logs import read_log
 if TYPE_CHECKING:
     import can
 
+# a live run keeps the last this many commands and solve times (memory flat over days;
+# the health message has its own 1 s windows)
+LIVE_HISTORY = 1000
 BUNDLED_DRIVE = Path(__file__).resolve().parent / "data" / "replay" / "hilly-drive.blf"
 
 
@@ -96,7 +99,12 @@ def _cmd_run(args: argparse.Namespace) -> dict[str, Any] | None:
     bus = open_bus(args.interface, args.channel)
     publisher = make_publisher(config, Path(args.health_log) if args.health_log else None)
     pipeline = Pipeline(
-        config, codec, grade_map, refs, publish=publisher.publish if publisher else None
+        config,
+        codec,
+        grade_map,
+        refs,
+        publish=publisher.publish if publisher else None,
+        history=LIVE_HISTORY,
     )
     stop = threading.Event()
     stop_on_signals(stop)
@@ -111,7 +119,7 @@ def _cmd_run(args: argparse.Namespace) -> dict[str, Any] | None:
         "frames": pipeline.frames,
         "frames_used": pipeline.used,
         "frames_rejected": dict(sorted(pipeline.rejected.items())),
-        "commands": len(pipeline.commands),
+        "commands": pipeline.n_commands,
         "telemetry_dropped": publisher.dropped if publisher is not None else 0,
         "bus": stats.snapshot(time.time()),
     }

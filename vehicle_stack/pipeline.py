@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import can
 
@@ -49,28 +48,35 @@ MAX_TIMESTAMP = 1e11  # s: beyond the year 5000 a timestamp is garbage
 CLOCK_STEP_FRAMES = 20
 
 
-@dataclass
 class PositionErrors:
-    """Errors of an estimator against the reference unit, sampled at its frames."""
+    """Errors of an estimator against the reference unit, sampled at its frames: RMSE,
+    final and max error kept as running sums (in sample order), the samples themselves
+    in ``errors`` (the last ``history`` of them; all when None)."""
 
-    errors: list[float] = field(default_factory=list)
-    within_2sigma: int = 0
-    with_sigma: int = 0
+    def __init__(self, history: int | None = None) -> None:
+        self.errors: deque[float] | list[float] = deque(maxlen=history) if history else []
+        self.within_2sigma = 0
+        self.with_sigma = 0
+        self._n = 0
+        self._sum_sq = 0.0
+        self._max_abs = 0.0
 
     def add(self, e: float, var: float = math.nan) -> None:
         self.errors.append(e)
+        self._n += 1
+        self._sum_sq += e * e
+        self._max_abs = max(self._max_abs, abs(e))
         if math.isfinite(var):
             self.with_sigma += 1
             self.within_2sigma += abs(e) <= 2.0 * math.sqrt(max(var, 0.0))
 
     def summary(self) -> dict[str, float]:
-        if not self.errors:
+        if not self._n:
             return {}
-        sq = sum(e * e for e in self.errors) / len(self.errors)
         out = {
-            "rmse_m": math.sqrt(sq),
+            "rmse_m": math.sqrt(self._sum_sq / self._n),
             "final_error_m": abs(self.errors[-1]),
-            "max_error_m": max(abs(e) for e in self.errors),
+            "max_error_m": self._max_abs,
         }
         if self.with_sigma:
             out["within_2sigma"] = self.within_2sigma / self.with_sigma
@@ -85,7 +91,10 @@ class Pipeline:
         grade_map: GradeMap | None,
         references: References | None,
         publish: Callable[[str, object], None] | None = None,
+        history: int | None = None,
     ) -> None:
+        """``history``: keep the last this many commands, solve times and reference
+        errors (a live run of days); None keeps all (a replay's metrics need them)."""
         self.config = config
         self.codec = codec
         self.references = references
@@ -111,11 +120,14 @@ class Pipeline:
         self.used = 0
         self.rejected: Counter[str] = Counter()
         self.gaps = 0
-        self.commands: list[ForceCommand] = []
-        self.solve_ns: list[int] = []
+        self.commands: deque[ForceCommand] | list[ForceCommand] = (
+            deque(maxlen=history) if history else []
+        )
+        self.n_commands = 0  # all of them, also those no longer kept
+        self.solve_ns: deque[int] | list[int] = deque(maxlen=history) if history else []
         self.solver_failures = 0
-        self.dr_errors = PositionErrors()
-        self.ekf_errors = PositionErrors()
+        self.dr_errors = PositionErrors(history)
+        self.ekf_errors = PositionErrors(history)
         # health (1 Hz): frames used per message, latency and solve-time windows; the live
         # loop fills loop_latency (rx timestamp to the command handed to the bus) and
         # bus_health (the bus's state), replay leaves them empty
@@ -150,9 +162,9 @@ class Pipeline:
     def process(self, frame: can.Message) -> list[can.Message]:
         """Handle one received frame; returns the frames to send (commands, status)."""
         start = time.perf_counter_ns()
-        n_commands = len(self.commands)
+        n_commands = self.n_commands
         out = self._process(frame)
-        if len(self.commands) != n_commands:
+        if self.n_commands != n_commands:
             self.compute_latency.add((time.perf_counter_ns() - start) / 1e3)
         return out
 
@@ -279,6 +291,7 @@ class Pipeline:
         v_ref = float(self.references.v_ref_at(s))
         cmd = ForceCommand(t, u, mode, v, v_ref, result.u_n, self.solve_ns[-1] / 1e3, result.status)
         self.commands.append(cmd)
+        self.n_commands += 1
         if self.publish is not None:
             self._publish_control(est, s, v_ref, preview, cmd)
         return self._command_frame(t, u, mode, v_ref)
@@ -301,6 +314,7 @@ class Pipeline:
         last = self.commands[-1]
         cmd = ForceCommand(t, u, CommandMode.SAFE_COAST, last.v_mps, last.v_ref_mps, u, 0.0, "stop")
         self.commands.append(cmd)
+        self.n_commands += 1
         if self.publish is not None:  # the recording ends with the stop too
             self._publish_command(cmd)
         return [self._command_frame(t, u, CommandMode.SAFE_COAST, last.v_ref_mps)]

@@ -6,7 +6,7 @@ import hashlib
 import json
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -98,7 +98,7 @@ def commands_digest(frames: list[can.Message], t0_us: int, command_id: int | Non
     return h.hexdigest()
 
 
-def _percentile_us(ns: list[int], q: float) -> float:
+def _percentile_us(ns: Sequence[int], q: float) -> float:
     return float(np.percentile(np.asarray(ns) / 1e3, q)) if ns else 0.0
 
 
