@@ -465,6 +465,7 @@ def test_pipeline_never_raises_on_any_frame(
         "non_finite",
         "bad_timestamp",
         "timestamp_backwards",
+        "timestamp_ahead",
     }
 
 

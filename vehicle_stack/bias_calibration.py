@@ -45,7 +45,9 @@ def calibrate_bias(
     if inputs.grade_map is None:
         raise InputError(f"{log}: no grade map (give --map, or a log with a manifest)")
     codec = Codec(load_profile(inputs.profile))
-    quiet = replace(config, estimator=replace(config.estimator, kind="dead_reckoning"))
+    quiet = replace(
+        config, estimator=replace(config.estimator, kind="dead_reckoning", start="known")
+    )
     samples: list[tuple[float, bool, float]] = []
     ref_t: list[float] = []
     ref_s: list[float] = []

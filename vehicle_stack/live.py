@@ -227,37 +227,46 @@ def run_loop(
     clock: Callable[[], float] = time.time,
     monitor: BusMonitor | None = None,
 ) -> BusMonitor:
-    """Receive, process, send until ``stop`` is set; then send the safe command."""
+    """Receive, process, send until ``stop`` is set; then send the safe command (also
+    when anything escapes the loop). With no frame the control ticks run on ``clock`` in
+    the frames' own time base: the offset of the last frame the pipeline used (so an
+    interface stamping from boot, not the epoch, and a bogus stamp cannot move it)."""
     mon = monitor if monitor is not None else BusMonitor(link=link_probe(bus))
     pipeline.bus_health = lambda: mon.snapshot(clock())
     cmd = pipeline.codec.profile.command
     cmd_id = pipeline.codec.messages[cmd.message].frame_id if cmd is not None else None
     rx_failures = 0  # in a row
-    while not stop.is_set():
+    base = 0.0  # frame time minus clock() at the last used frame
+    try:
+        while not stop.is_set():
+            mon.update(clock())
+            frame = None
+            try:
+                frame = bus.recv(timeout=poll_s)
+                rx_failures = 0
+            except (can.CanError, OSError) as exc:
+                mon.on_failure("rx", exc, clock())
+                rx_failures += 1
+                stop.wait(poll_s)  # no busy loop on a failing bus
+                if rx_failures == 1:
+                    # frames may still be queued behind the error (ENETDOWN comes first):
+                    # no tick on the wall clock before them, or they would be behind it
+                    continue
+            if frame is not None:
+                mon.on_frame(frame, clock())
+                used = pipeline.used
+                out = pipeline.process(frame)
+                if pipeline.used != used:
+                    base = frame.timestamp - clock()
+            else:
+                out = pipeline.poll(clock() + base)
+            send_frames(bus, out, mon, clock, frame, cmd_id, pipeline)
+            if mon.changed:
+                mon.changed = False
+                _publish_health_now(pipeline)
+    finally:
         mon.update(clock())
-        frame = None
-        try:
-            frame = bus.recv(timeout=poll_s)
-            rx_failures = 0
-        except (can.CanError, OSError) as exc:
-            mon.on_failure("rx", exc, clock())
-            rx_failures += 1
-            stop.wait(poll_s)  # no busy loop on a failing bus
-            if rx_failures == 1:
-                # frames may still be queued behind the error (ENETDOWN comes first): no
-                # tick on the wall clock before them, or they would be behind the clock
-                continue
-        if frame is not None:
-            mon.on_frame(frame, clock())
-            out = pipeline.process(frame)
-        else:
-            out = pipeline.poll(clock())
-        send_frames(bus, out, mon, clock, frame, cmd_id, pipeline)
-        if mon.changed:
-            mon.changed = False
-            _publish_health_now(pipeline)
-    mon.update(clock())
-    send_frames(bus, pipeline.safe_stop(clock()), mon, clock, None, cmd_id, pipeline)
+        send_frames(bus, pipeline.safe_stop(clock() + base), mon, clock, None, cmd_id, pipeline)
     return mon
 
 

@@ -117,13 +117,14 @@ class LogFrames:
             for frame in reader:
                 n += 1
                 yield frame
-            missing = _missing_bytes(self.path, reader)
-            if missing:  # python-can ends a truncated BLF quietly, as if it were complete
-                self._bad(n, None, ValueError(f"truncated: {missing} bytes missing at the end"))
         except Exception as exc:  # the readers raise what their parsers raise
             self._bad(n, None, exc)
+            return
         finally:
             reader.stop()
+        missing = _missing_bytes(self.path, reader)
+        if missing:  # python-can ends a truncated BLF quietly, as if it were complete
+            self._bad(n, None, ValueError(f"truncated: {missing} bytes missing at the end"))
 
     def _text_frames(self) -> Iterator[can.Message]:
         opener = gzip.open if self.path.name.endswith(".gz") else open
@@ -145,10 +146,10 @@ class LogFrames:
                         yield frame
                     return
                 except Exception as exc:  # the readers raise what their parsers raise
-                    stuck = lines.number == lines.start  # the file itself fails (truncated gz)
-                    self._bad(n, lines.number + stuck, exc)
-                    if stuck:
+                    if lines.read_error is not None:  # the file itself (a cut or bad .gz)
+                        self._bad(n, lines.number + 1, lines.read_error)
                         return
+                    self._bad(n, lines.number, exc)
                 if header is not None:
                     lines = _Lines(text, header, lines.number)
                 else:  # bad before the first frame: the lines before the bad one
@@ -168,6 +169,7 @@ class _Lines:
         self.start = start
         self.number = start  # the file line number of the last line handed out
         self.seen: list[str] | None = []
+        self.read_error: Exception | None = None
         self.closed = False
 
     def __iter__(self) -> _Lines:
@@ -177,7 +179,13 @@ class _Lines:
         if self._prefix:
             line = self._prefix.pop(0)
         else:
-            line = next(self._text)
+            try:
+                line = next(self._text)
+            except StopIteration:
+                raise
+            except Exception as exc:  # the file, not a record: remembered for the caller
+                self.read_error = exc
+                raise
             self.number += 1
         if self.seen is not None and len(self.seen) < 10_000:  # a header is short
             self.seen.append(line)

@@ -47,9 +47,11 @@ FAULT_BITS: dict[str, int] = {
     "timestamps_backwards": 9,
     "clock_step": 10,
     "duplicate_frames": 11,
+    "timestamps_ahead": 12,
 }
 REJECTION_FAULTS = {
     "timestamp_backwards": "timestamps_backwards",
+    "timestamp_ahead": "timestamps_ahead",
     "counter_repeat": "duplicate_frames",
 }
 

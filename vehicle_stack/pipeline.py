@@ -140,7 +140,9 @@ class Pipeline:
         self.monitor = InputMonitor(config.monitor)
         self._theta_delay_s = self.estimator.meter.delay_s  # fixed by the filter design
         self.clock_steps = 0
-        self._behind = 0  # frames in a row rejected as going backwards
+        # frames in a row off the clock: (offset of the last, ahead?, count)
+        self._off: tuple[float, bool, int] | None = None
+        self._last_back_us: int | None = None  # the last step back of the time base
         self._cmd_counter = 0
         self._status_counter = 0
         self._cmd = codec.profile.command
@@ -171,26 +173,16 @@ class Pipeline:
     def _process(self, frame: can.Message) -> list[can.Message]:
         self.frames += 1
         ts = frame.timestamp
-        if not isinstance(ts, float | int) or not math.isfinite(ts) or abs(ts) > MAX_TIMESTAMP:
+        if not isinstance(ts, float | int) or not abs(ts) <= MAX_TIMESTAMP:  # NaN: False
             self.rejected["bad_timestamp"] += 1
             return []
         t = self._time(float(ts))
-        if t < self.clock - LATE_WINDOW_S:
-            self.rejected["timestamp_backwards"] += 1
-            self.monitor.rejected("timestamp_backwards", self.clock)
-            self._behind += 1
-            if self._behind >= CLOCK_STEP_FRAMES:
-                assert self.t0_us is not None
-                self.t0_us += round((t - self.clock) * 1e6)  # this frame's time: the clock
-                self.clock_steps += 1
-                self._behind = 0
-                self.monitor.clock_step(self.clock)
-            return []
-        self._behind = 0
+        if self.clock > -math.inf and not (
+            self.clock - LATE_WINDOW_S <= t <= self.clock + MAX_GAP_S
+        ):
+            return self._off_clock(t)
+        self._off = None
         self.monitor.frame_time(t, self.clock)
-        if t - self.clock > MAX_GAP_S and self.clock > -math.inf:
-            self.gaps += 1
-        self.clock = max(self.clock, t)
         try:
             rx = self.codec.lookup(frame)
             values = self.codec.decode(rx, frame.data)
@@ -199,7 +191,8 @@ class Pipeline:
         except Rejected as r:
             self.rejected[r.reason] += 1
             self.monitor.rejected(r.reason, self.clock)
-            return self._tick(self.clock)
+            return self._tick(self.clock) if self.clock > -math.inf else []
+        self.clock = max(self.clock, t)  # only a frame that passed its checks moves it
         self.used += 1
         self.used_by_message[rx.name] += 1
         self.rx.received(rx, t)
@@ -218,6 +211,46 @@ class Pipeline:
                     self.estimator.on_accel(m.t, m.a_sensor)
             elif isinstance(m, ReferencePosition):
                 self._on_reference(m)
+        return self._tick(self.clock)
+
+    def _off_clock(self, t: float) -> list[can.Message]:
+        """A frame older than the clock (beyond LATE_WINDOW_S) or a jump ahead of it
+        (beyond MAX_GAP_S): rejected, and the clock is left alone, so that one bogus stamp
+        (or a few re-sent old frames) cannot move it. CLOCK_STEP_FRAMES such frames in a
+        row, at offsets within MAX_GAP_S of each other, are a step of the source clock:
+        - behind: it stepped back (NTP, a logger restart): the time base is moved so that
+          those frames continue from the clock (time did go on);
+        - ahead: the source was silent (a logger paused) or its clock stepped forward: the
+          clock jumps there (a gap, counted; the estimator bridges it with its
+          uncertainty growing), unless the jump undoes the last step back (then the old
+          time base is restored, no gap)."""
+        ahead = t > self.clock
+        reason = "timestamp_ahead" if ahead else "timestamp_backwards"
+        self.rejected[reason] += 1
+        self.monitor.rejected(reason, self.clock)
+        offset = t - self.clock
+        if self._off is None or abs(offset - self._off[0]) > MAX_GAP_S or self._off[1] != ahead:
+            self._off = (offset, ahead, 1)
+            return []
+        n = self._off[2] + 1
+        self._off = (offset, ahead, n)
+        if n < CLOCK_STEP_FRAMES:
+            return []
+        self._off = None
+        self.clock_steps += 1
+        self.monitor.clock_step(self.clock)
+        assert self.t0_us is not None
+        shift = round(offset * 1e6)  # this frame's time becomes the clock
+        if not ahead:
+            self.t0_us += shift
+            self._last_back_us = shift
+            return []
+        if self._last_back_us is not None and abs(shift + self._last_back_us) <= MAX_GAP_S * 1e6:
+            self.t0_us += shift  # the old time base is back: undo that step
+            self._last_back_us = None
+            return []
+        self.gaps += 1
+        self.clock = t
         return self._tick(self.clock)
 
     def _inclination_residual(self, t: float) -> None:

@@ -37,7 +37,7 @@ T_BASE = 1_780_000_000.0
 RX_IDS = (0x100, 0x110, 0x120)
 OWN_IDS = (0x200, 0x300)
 FD_LENGTHS = np.array([0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64])
-TIMESTAMP_REASONS = {"bad_timestamp", "timestamp_backwards"}
+TIMESTAMP_REASONS = {"bad_timestamp", "timestamp_backwards", "timestamp_ahead"}
 
 
 class RecordingCounter(Counter[str]):

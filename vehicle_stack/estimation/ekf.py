@@ -165,6 +165,28 @@ class GradeMapEKF:
         self.x[IDX_V] = v + a * dt
         self.P = F @ self.P @ F.T + Q
 
+    def bridge(self, dt: float, accel_std: float) -> None:
+        """Across a gap in every input: constant speed, an unknown acceleration of std
+        accel_std as white noise (the continuous white-acceleration model: Q on [s, v] is
+        accel_std^2 [[dt^3/3, dt^2/2], [dt^2/2, dt]]), the bias walking as in predict.
+        A speed update after the gap then moves s by about dt/2 times the speed change
+        (the trapezoid), not dt times it."""
+        if dt <= 0.0:
+            return
+        F = np.eye(self.n)
+        F[IDX_S, IDX_V] = dt
+        Q = np.zeros((self.n, self.n))
+        q = accel_std**2
+        Q[IDX_S, IDX_S] = q * dt**3 / 3.0
+        Q[IDX_S, IDX_V] = Q[IDX_V, IDX_S] = q * dt**2 / 2.0
+        Q[IDX_V, IDX_V] = q * dt
+        if self.estimate_bias:
+            F[self.i_b, self.i_r] = dt
+            Q[self.i_b, self.i_b] = self.noise.bias_rw_mps2_per_sqrt_s**2 * dt
+            self.x[self.i_b] += self.x[self.i_r] * dt
+        self.x[IDX_S] += self.x[IDX_V] * dt
+        self.P = F @ self.P @ F.T + Q
+
     # -- measurements --------------------------------------------------------------------
     def _update(self, y: float, H: Array, r: float, force: bool = False) -> Innovation:
         PHt = self.P @ H

@@ -105,7 +105,7 @@ class Estimator:
             # a gap in the inputs: bridge it at constant speed with the process noise of an
             # unknown acceleration (the distance driven in it is not dropped), and apply
             # the new sample's acceleration to the last max_predict_s only
-            self._predict_step(dt - self.config.max_predict_s, None)
+            ekf.bridge(dt - self.config.max_predict_s, self.config.no_imu_accel_std_mps2)
             dt = self.config.max_predict_s
         self._predict_step(dt, a_sensor)
         self.t = t
