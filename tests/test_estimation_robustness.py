@@ -210,3 +210,20 @@ def test_a_long_silence_of_every_input_is_bridged_not_dropped(kind: str) -> None
     assert abs(e) < 0.25 * driven  # not dropped
     dr_error = est.dead_reckoning.position_at(108.99) - float(np.interp(108.99, d.t, d.s))
     assert abs(dr_error) < 0.25 * driven
+
+
+def test_global_match_finds_the_hills_of_a_mostly_flat_map() -> None:
+    """The flatness test judges the stretch matched, not the whole map: a drive through
+    the one hilly section of a flat 20 km map is located by the global search."""
+    from vehicle_stack.estimation.map_matching import GradeProfileMatcher, MatchConfig
+    from vehicle_stack.grade_map import GradeMap
+
+    s = np.arange(0.0, 20000.0, 5.0)
+    hills = (s > 8000) & (s < 11000)
+    p = np.where(hills, 0.04 * np.sin(s / 60.0) + 0.03 * np.sin(s / 23.0), 5e-4 * np.sin(s / 500))
+    gm = GradeMap(s, np.zeros_like(s), p)
+    m = GradeProfileMatcher(gm, MatchConfig())
+    for x in np.arange(0.0, 900.0, 1.0):
+        m.add(float(x), float(np.arcsin(np.interp(9000.0 + x, s, p))))
+    fix = m.match_global(899.0)
+    assert fix is not None and abs(fix.shift_m - 9899.0) < 1.0

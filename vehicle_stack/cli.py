@@ -121,7 +121,7 @@ def _cmd_run(args: argparse.Namespace) -> dict[str, Any] | None:
         "frames_rejected": dict(sorted(pipeline.rejected.items())),
         "commands": pipeline.n_commands,
         "telemetry_dropped": publisher.dropped if publisher is not None else 0,
-        "bus": stats.snapshot(time.time()),
+        "bus": stats.snapshot(time.monotonic()),
     }
     print(
         f"vehicle-stack: stopped: {stats.received} frames in, {stats.sent} out, "

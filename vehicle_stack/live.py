@@ -228,24 +228,26 @@ def run_loop(
     monitor: BusMonitor | None = None,
 ) -> BusMonitor:
     """Receive, process, send until ``stop`` is set; then send the safe command (also
-    when anything escapes the loop). With no frame the control ticks run on ``clock`` in
-    the frames' own time base: the offset of the last frame the pipeline used (so an
-    interface stamping from boot, not the epoch, and a bogus stamp cannot move it)."""
+    when anything escapes the loop). The bus monitor runs on the monotonic clock (an NTP
+    step cannot hold the bus down or stop the link checks). With no frame the control
+    ticks run on ``clock`` in the frames' own time base: the offset of the last frame the
+    pipeline used (so an interface stamping from boot, not the epoch, and a bogus stamp
+    cannot move it)."""
     mon = monitor if monitor is not None else BusMonitor(link=link_probe(bus))
-    pipeline.bus_health = lambda: mon.snapshot(clock())
+    pipeline.bus_health = lambda: mon.snapshot(time.monotonic())
     cmd = pipeline.codec.profile.command
     cmd_id = pipeline.codec.messages[cmd.message].frame_id if cmd is not None else None
     rx_failures = 0  # in a row
     base = 0.0  # frame time minus clock() at the last used frame
     try:
         while not stop.is_set():
-            mon.update(clock())
+            mon.update(time.monotonic())
             frame = None
             try:
                 frame = bus.recv(timeout=poll_s)
                 rx_failures = 0
             except (can.CanError, OSError) as exc:
-                mon.on_failure("rx", exc, clock())
+                mon.on_failure("rx", exc, time.monotonic())
                 rx_failures += 1
                 stop.wait(poll_s)  # no busy loop on a failing bus
                 if rx_failures == 1:
@@ -253,7 +255,7 @@ def run_loop(
                     # no tick on the wall clock before them, or they would be behind it
                     continue
             if frame is not None:
-                mon.on_frame(frame, clock())
+                mon.on_frame(frame, time.monotonic())
                 used = pipeline.used
                 out = pipeline.process(frame)
                 if pipeline.used != used:
@@ -265,7 +267,7 @@ def run_loop(
                 mon.changed = False
                 _publish_health_now(pipeline)
     finally:
-        mon.update(clock())
+        mon.update(time.monotonic())
         send_frames(bus, pipeline.safe_stop(clock() + base), mon, clock, None, cmd_id, pipeline)
     return mon
 
@@ -289,7 +291,7 @@ def send_frames(
         try:
             bus.send(frame, timeout=SEND_TIMEOUT_S)
         except (can.CanError, OSError) as exc:
-            mon.on_failure("tx", exc, clock())
+            mon.on_failure("tx", exc, time.monotonic())
             continue
         mon.sent_ok()
         if pipeline is not None and rx_frame is not None and frame.arbitration_id == cmd_id:

@@ -151,7 +151,7 @@ def run_replay(
             last = frame.timestamp
             out = pipeline.process(frame)
             if bus is not None and monitor is not None:
-                monitor.update(time.time())
+                monitor.update(time.monotonic())
                 send_frames(bus, out, monitor, time.time)
             sent.extend(out)
             if progress is not None and pipeline.frames % 10_000 == 0:
@@ -208,7 +208,7 @@ def run_replay(
     if realtime:
         result["realtime"] = True
     if bus is not None and monitor is not None:
-        result["bus"] = {"channel": str(bus.channel_info), **monitor.snapshot(time.time())}
+        result["bus"] = {"channel": str(bus.channel_info), **monitor.snapshot(time.monotonic())}
     if out_log is not None:
         result["out_log"] = str(out_log)
     if mcap is not None:

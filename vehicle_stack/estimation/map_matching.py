@@ -131,11 +131,13 @@ class GradeProfileMatcher:
             return None
         profile = np.arcsin(np.asarray(self.grade_map.grade_at(where)))
         profile -= profile.mean(axis=1, keepdims=True)
-        if float(profile.std(axis=1).mean()) < c.min_grade_std:
-            self.rejected["featureless"] += 1
-            return None
         ssd = ((profile - measured[None, :]) ** 2).sum(axis=1)
         k = int(np.argmin(ssd))
+        # flatness of the stretch matched (not of the whole search: a global search over
+        # a mostly flat map would call every hill featureless)
+        if float(profile[k].std()) < c.min_grade_std:
+            self.rejected["featureless"] += 1
+            return None
         if k == 0 or k == shifts.size - 1:
             self.rejected["edge"] += 1
             return None  # the minimum is at the edge of the search: not found
