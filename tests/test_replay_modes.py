@@ -134,3 +134,24 @@ def test_realtime_replay_onto_a_bus_sends_the_same_commands_at_log_pace(
 def test_a_bus_needs_both_interface_and_channel(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["replay", str(PAPER), "--interface", "virtual", "--json"]) == 2
     assert "--channel" in capsys.readouterr().err
+
+
+def test_realtime_pacing_survives_a_bogus_stamp_far_ahead(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One frame stamped 1000 s ahead costs at most MAX_GAP_S of waiting (python-can's
+    MessageSync would sleep 60 s, then stop pacing), and the pacing goes on after it."""
+    frames = first_frames(2.0)
+    bogus = can.Message(
+        timestamp=frames[200].timestamp + 1000.0, arbitration_id=0x100, data=frames[0].data
+    )
+    log = with_sidecars(tmp_path, "x.log")
+    write_log(log, [*frames[:200], bogus, *frames[200:]])
+    duration = frames[-1].timestamp - frames[0].timestamp
+    fast = replay(capsys, str(log))
+    t0 = time.perf_counter()
+    r = replay(capsys, str(log), "--realtime")
+    wall = time.perf_counter() - t0
+    assert 0.9 * duration <= wall <= duration + 1.0 + 2.0  # + MAX_GAP_S, + start-up
+    assert r["frames_rejected"] == {"timestamp_ahead": 1}
+    assert r["commands_sha256"] == fast["commands_sha256"]

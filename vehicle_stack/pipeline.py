@@ -160,6 +160,10 @@ class Pipeline:
     def _abs_time(self, t: float) -> float:
         return ((self.t0_us or 0) + round(t * 1e6)) * 1e-6
 
+    def clock_log_time(self) -> float | None:
+        """The clock in the frames' own time base (None before the first used frame)."""
+        return self._abs_time(self.clock) if self.clock > -math.inf else None
+
     # -- frames --------------------------------------------------------------------------
     def process(self, frame: can.Message) -> list[can.Message]:
         """Handle one received frame; returns the frames to send (commands, status)."""

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.grade_map import GradeMap
 from vehicle_stack.logs import log_stem, read_log, write_log
-from vehicle_stack.pipeline import Pipeline
+from vehicle_stack.pipeline import MAX_GAP_S, MAX_TIMESTAMP, Pipeline
 from vehicle_stack.planning.reference import Plan, References
 from vehicle_stack.planning.route import Route
 from vehicle_stack.vehicle import traction_energy_kwh
@@ -98,6 +99,31 @@ def commands_digest(frames: list[can.Message], t0_us: int, command_id: int | Non
     return h.hexdigest()
 
 
+def paced(frames: Iterable[can.Message], pipeline: Pipeline) -> Iterator[can.Message]:
+    """The frames at their log times (``--realtime``), handed on as the pipeline takes them.
+
+    Written here instead of python-can's ``MessageSync``: one stamp far ahead makes that
+    sleep up to its ``skip`` (60 s) and then pace nothing for the rest of the log (every
+    later frame is behind the bogus one). Here a frame is waited for at most MAX_GAP_S
+    past the pipeline's own clock, which only frames that pass their checks move; after a
+    clock step (a confirmed jump or step back, ``Pipeline.clock_steps``) pacing starts
+    again from the next frame, so a pause of the log longer than MAX_GAP_S plays as
+    about MAX_GAP_S."""
+    origin: tuple[float, float] | None = None  # (log time, perf_counter) of the pacing
+    steps = pipeline.clock_steps
+    for frame in frames:
+        ts = frame.timestamp
+        if isinstance(ts, float | int) and math.isfinite(ts) and abs(ts) <= MAX_TIMESTAMP:
+            if origin is None or pipeline.clock_steps != steps:
+                origin, steps = (float(ts), time.perf_counter()), pipeline.clock_steps
+            clock = pipeline.clock_log_time()
+            target = float(ts) if clock is None else min(float(ts), clock + MAX_GAP_S)
+            wait = origin[1] + (target - origin[0]) - time.perf_counter()
+            if wait > 1e-4:
+                time.sleep(wait)
+        yield frame
+
+
 def _percentile_us(ns: Sequence[int], q: float) -> float:
     return float(np.percentile(np.asarray(ns) / 1e3, q)) if ns else 0.0
 
@@ -115,7 +141,7 @@ def run_replay(
     """Feed the log through the pipeline; return the replay JSON.
 
     As fast as possible by default; ``realtime`` paces the frames at their recorded times
-    (python-can's MessageSync), for hardware in the loop. Either way the clock is the
+    (``paced``), for hardware in the loop. Either way the clock is the
     frames' own log time, so both give the same commands. ``bus``: the stack's output
     frames (commands, status) are sent on it as they come, as live (``live.send_frames``:
     nothing while the bus is down, failures counted; the ``bus`` block of the JSON);
@@ -142,7 +168,7 @@ def run_replay(
         monitor = BusMonitor(link=link_probe(bus))
     first = last = None
     log_frames = read_log(inputs.log, skip_bad=skip_bad)
-    frames: Iterable[can.Message] = can.MessageSync(log_frames) if realtime else log_frames
+    frames: Iterable[can.Message] = paced(log_frames, pipeline) if realtime else log_frames
     wall0 = time.perf_counter()
     try:
         for frame in frames:
