@@ -438,3 +438,20 @@ def test_real_gpx_10_with_speed_tag() -> None:
     np.testing.assert_allclose(lat, [52.330848, 52.330951, 52.331014])
     np.testing.assert_allclose(alt, [48.962041, 58.166437, 53.381747])
     assert np.all(lon > 5.54)
+
+
+def test_scalar_lookup_is_grade_at_and_dgrade_ds_at_bit_for_bit() -> None:
+    """The EKF's scalar lookup gives exactly the numpy lookups' numbers: random positions,
+    every node, both ends, just outside, NaN."""
+    import math
+
+    from vehicle_stack.grade_map import GradeMap
+
+    rng = np.random.default_rng(3)
+    s = np.cumsum(rng.uniform(0.5, 20.0, 400))
+    gm = GradeMap(s, rng.normal(size=s.size), rng.uniform(-0.1, 0.1, s.size))
+    lo, hi = gm.s_min, gm.s_max
+    xs = [*rng.uniform(lo - 30, hi + 30, 20000).tolist(), *s.tolist(), lo, hi, lo - 1e-9, hi + 1e-9]
+    for x in xs:
+        assert gm.grade_and_slope_at(x) == (float(gm.grade_at(x)), float(gm.dgrade_ds_at(x)))
+    assert all(math.isnan(v) for v in gm.grade_and_slope_at(math.nan))

@@ -12,6 +12,7 @@ altitude) or from an altitude profile, stores it as a small CSV file
 
 from __future__ import annotations
 
+import bisect
 import csv
 import math
 import os
@@ -61,6 +62,8 @@ class GradeMap:
     altitude_m: FloatArray
     grade: FloatArray
     _dgrade: FloatArray = field(init=False, repr=False)
+    # the same numbers as Python lists, for scalar lookups (grade_and_slope_at)
+    _lists: tuple[list[float], list[float], list[float]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         arrays: dict[str, FloatArray] = {}
@@ -106,6 +109,7 @@ class GradeMap:
         for name, arr in (*arrays.items(), ("_dgrade", dgrade)):
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
+        object.__setattr__(self, "_lists", (s.tolist(), p.tolist(), dgrade.tolist()))
 
     # ------------------------------------------------------------------ properties
     @property
@@ -133,6 +137,27 @@ class GradeMap:
     def grade_at(self, s: npt.ArrayLike) -> float | FloatArray:
         """Grade p(s), linear between samples, clamped to the end values outside the map."""
         return _scalar_or_array(np.interp(np.asarray(s, np.float64), self.s_m, self.grade), s)
+
+    def grade_and_slope_at(self, s: float) -> tuple[float, float]:
+        """p(s) and dp/ds at one position: exactly ``grade_at`` and ``dgrade_ds_at`` (the
+        arithmetic of np.interp: slope (p1 - p0) / (s1 - s0) times (s - s0) plus p0, the
+        node's own value at a node), without numpy's per-call cost on one float, for the
+        EKF's two lookups per step. NaN in, NaN out."""
+        xs, ps, dps = self._lists
+        s = float(s)
+        if s != s:
+            return math.nan, math.nan
+        j = bisect.bisect_right(xs, s) - 1
+        if j < 0:
+            return ps[0], 0.0
+        last = len(xs) - 1
+        if j >= last:
+            return ps[last], (dps[last - 1] if s == xs[last] else 0.0)
+        x0 = xs[j]
+        if s == x0:
+            return ps[j], dps[j]
+        p0 = ps[j]
+        return (ps[j + 1] - p0) / (xs[j + 1] - x0) * (s - x0) + p0, dps[j]
 
     @overload
     def dgrade_ds_at(self, s: float) -> float: ...

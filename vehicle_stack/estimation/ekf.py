@@ -127,7 +127,7 @@ class GradeMapEKF:
         return float(self.x[self.i_d]) if self.estimate_grade_error else 0.0
 
     def _grade(self, s: float) -> tuple[float, float]:
-        return float(self.map.grade_at(s)), float(self.map.dgrade_ds_at(s))
+        return self.map.grade_and_slope_at(s)
 
     # -- process -------------------------------------------------------------------------
     def predict(self, dt: float, a_sensor: float, accel_std: float) -> None:
