@@ -322,12 +322,18 @@ def _cmd_bench(args: argparse.Namespace) -> dict[str, Any] | None:
     return None
 
 
-def _add_replay_options(p: argparse.ArgumentParser) -> None:
+def _add_stack_inputs(p: argparse.ArgumentParser, map_default: str, route_default: str) -> None:
+    """What the stack runs with: profile, grade map, route, plan, config."""
     p.add_argument("--profile", help="vehicle profile name or .toml path (default: config)")
-    p.add_argument("--map", help="grade map CSV (default: the log's manifest)")
-    p.add_argument("--route", help="route CSV (default: the log's manifest)")
+    p.add_argument("--map", help=f"grade map CSV{map_default}")
+    p.add_argument("--route", help=f"route CSV{route_default}")
     p.add_argument("--plan", help="plan CSV with v_ref(s) (default: route's v_max)")
     p.add_argument("--config", help="stack config TOML (every key optional)")
+
+
+def _add_replay_options(p: argparse.ArgumentParser) -> None:
+    from_manifest = " (default: the log's manifest)"
+    _add_stack_inputs(p, from_manifest, from_manifest)
     p.add_argument("--out-log", help="write the stack's frames to this log (any format)")
     p.add_argument("--skip-bad", action="store_true", help="continue past unreadable records")
 
@@ -377,11 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="live on a CAN bus until SIGINT/SIGTERM")
     p.add_argument("--interface", required=True, help="python-can interface (socketcan, ...)")
     p.add_argument("--channel", required=True, help="bus channel (vcan0, can0, ...)")
-    p.add_argument("--profile", help="vehicle profile name or .toml path (default: config)")
-    p.add_argument("--map", help="grade map CSV")
-    p.add_argument("--route", help="route CSV (no route: no commands are computed)")
-    p.add_argument("--plan", help="plan CSV with v_ref(s) (default: route's v_max)")
-    p.add_argument("--config", help="stack config TOML (every key optional)")
+    _add_stack_inputs(p, "", " (no route: no commands are computed)")
     p.add_argument("--health-log", metavar="F.jsonl", help="also append the health to a file")
     p.add_argument("--json", action="store_true", help="print a summary JSON on exit")
     p.set_defaults(func=_cmd_run)

@@ -36,6 +36,18 @@ def _point(p: dp.Profile, base: dp.Profile) -> dict[str, float]:
     }
 
 
+def _table_row(profile: str, gamma: float | None, p: dp.Profile) -> dict[str, Any]:
+    """A row of the paper's DP Results table: ours and the paper's energy and trip time."""
+    return {
+        "profile": profile,
+        "gamma": gamma,
+        "energy_kwh": p.energy_kwh,
+        "trip_time_min": p.trip_time_s / 60.0,
+        "paper_energy_kwh": PAPER[gamma][0],
+        "paper_trip_time_min": PAPER[gamma][1],
+    }
+
+
 def _front_at(
     grid: dp.StageGrid, base: dp.Profile, sweep: list[dict[str, Any]], time_pct: float
 ) -> dict[str, float] | None:
@@ -71,28 +83,8 @@ def run(out_dir: Path, runs: int | None = None, route: str = DEFAULT_ROUTE) -> d
         t0 = time.perf_counter()
         results[g] = dp.solve(grid, g)
         solve_s[f"{g:g}"] = time.perf_counter() - t0
-    rows: list[dict[str, Any]] = [
-        {
-            "profile": "traffic flow",
-            "gamma": None,
-            "energy_kwh": base.energy_kwh,
-            "trip_time_min": base.trip_time_s / 60.0,
-            "paper_energy_kwh": PAPER[None][0],
-            "paper_trip_time_min": PAPER[None][1],
-        }
-    ]
-    for g in GAMMAS:
-        p = results[g].profile
-        rows.append(
-            {
-                "profile": "optimal",
-                "gamma": g,
-                "energy_kwh": p.energy_kwh,
-                "trip_time_min": p.trip_time_s / 60.0,
-                "paper_energy_kwh": PAPER[g][0],
-                "paper_trip_time_min": PAPER[g][1],
-            }
-        )
+    rows = [_table_row("traffic flow", None, base)]
+    rows += [_table_row("optimal", g, results[g].profile) for g in GAMMAS]
     for g in GAMMAS:
         pt = _point(results[g].profile, base)
         rows.append(

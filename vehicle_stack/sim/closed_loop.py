@@ -400,11 +400,8 @@ def simulate_closed_loop(
     position: str = "estimate",
 ) -> dict[str, Any]:
     """``simulate --closed-loop``: run, write the log (both directions) and side files."""
-    import json
-
-    from vehicle_stack import __version__
     from vehicle_stack.logs import write_log
-    from vehicle_stack.sim.export import _sidecar, write_side_files
+    from vehicle_stack.sim.export import sidecar, write_manifest, write_side_files
 
     scenario = closed_loop_scenario(scenario_name, seed)
     if plan_path is not None:
@@ -413,7 +410,7 @@ def simulate_closed_loop(
         plan = plan_for(scenario, DEFAULT_GAMMA if gamma is None else gamma)
     out.parent.mkdir(parents=True, exist_ok=True)
     files = write_side_files(scenario, out)
-    plan_file = _sidecar(out, "plan.csv")
+    plan_file = sidecar(out, "plan.csv")
     plan.save_csv(plan_file)
     files["plan"] = plan_file.name
     # the stack runs on its files as written (CSV precision), so that a replay of the log
@@ -429,31 +426,15 @@ def simulate_closed_loop(
     n = write_log(out, run.frames)
     duration = float(run.frames[-1].timestamp - run.frames[0].timestamp) if run.frames else 0.0
     metrics = summarize(run, config)
-    manifest = {
-        "scenario": scenario.name,
-        "seed": seed,
-        "profile": "vehicle_stack",
-        "log": out.name,
-        **files,
-        "closed_loop": True,
-        "position": position,
-        "frames": n,
-        "duration_s": duration,
-        "distance_m": float(run.s[-1] - run.s[0]),
-        "start_time": scenario.start_time,
-        "notes": scenario.notes,
-        "vehicle_stack_version": __version__,
-    }
-    manifest_file = _sidecar(out, "manifest.json")
-    manifest_file.write_text(json.dumps(manifest, indent=2) + "\n")
-    return {
-        "frames": n,
-        "duration_s": duration,
-        "distance_m": manifest["distance_m"],
-        "out": str(out),
-        "manifest": str(manifest_file),
-        "scenario": scenario.name,
-        "seed": seed,
-        "position": position,
-        **metrics,
-    }
+    result = write_manifest(
+        scenario,
+        seed,
+        out,
+        files,
+        n,
+        duration,
+        float(run.s[-1] - run.s[0]),
+        closed_loop=True,
+        position=position,
+    )
+    return {**result, "position": position, **metrics}

@@ -14,7 +14,8 @@ from vehicle_stack.sim.run import Truth, drive, sensor_frames
 from vehicle_stack.sim.scenarios import Scenario, build_scenario
 
 
-def _sidecar(out: Path, kind: str) -> Path:
+def sidecar(out: Path, kind: str) -> Path:
+    """``drive.blf`` -> ``drive.KIND`` beside it."""
     stem = log_stem(out)
     return stem.with_name(f"{stem.name}.{kind}")
 
@@ -27,26 +28,50 @@ def simulate_to_log(scenario_name: str, seed: int, out: Path) -> dict[str, Any]:
     out.parent.mkdir(parents=True, exist_ok=True)
     n = write_log(out, frames)
     files = write_side_files(scenario, out)
+    return write_manifest(
+        scenario,
+        seed,
+        out,
+        files,
+        n,
+        float(frames[-1].timestamp - frames[0].timestamp),
+        float(truth.s[-1] - truth.s[0]),
+        sensors=_jsonable(scenario.sensors.__dict__),
+    )
+
+
+def write_manifest(
+    scenario: Scenario,
+    seed: int,
+    out: Path,
+    files: dict[str, str],
+    frames: int,
+    duration_s: float,
+    distance_m: float,
+    **extra: Any,
+) -> dict[str, Any]:
+    """``NAME.manifest.json`` beside the log (what a replay takes its map, route and
+    profile from); returns the ``simulate`` JSON keys."""
     manifest = {
         "scenario": scenario.name,
         "seed": seed,
         "profile": "vehicle_stack",
         "log": out.name,
         **files,
-        "frames": n,
-        "duration_s": float(frames[-1].timestamp - frames[0].timestamp),
-        "distance_m": float(truth.s[-1] - truth.s[0]),
+        "frames": frames,
+        "duration_s": duration_s,
+        "distance_m": distance_m,
         "start_time": scenario.start_time,
         "notes": scenario.notes,
-        "sensors": _jsonable(scenario.sensors.__dict__),
+        **extra,
         "vehicle_stack_version": __version__,
     }
-    manifest_file = _sidecar(out, "manifest.json")
+    manifest_file = sidecar(out, "manifest.json")
     manifest_file.write_text(json.dumps(manifest, indent=2) + "\n")
     return {
-        "frames": n,
-        "duration_s": manifest["duration_s"],
-        "distance_m": manifest["distance_m"],
+        "frames": frames,
+        "duration_s": duration_s,
+        "distance_m": distance_m,
         "out": str(out),
         "manifest": str(manifest_file),
         "scenario": scenario.name,
@@ -57,14 +82,14 @@ def simulate_to_log(scenario_name: str, seed: int, out: Path) -> dict[str, Any]:
 def write_side_files(scenario: Scenario, out: Path) -> dict[str, str]:
     """The prior map (what the stack gets), the true road, and the route beside the log."""
     files: dict[str, str] = {}
-    prior = _sidecar(out, "map.csv")
+    prior = sidecar(out, "map.csv")
     scenario.prior_map.save_csv(prior)
     files["map"] = prior.name
-    truth_map = _sidecar(out, "truth_map.csv")
+    truth_map = sidecar(out, "truth_map.csv")
     scenario.road.save_csv(truth_map)
     files["truth_map"] = truth_map.name
     if scenario.route is not None:
-        route = _sidecar(out, "route.csv")
+        route = sidecar(out, "route.csv")
         scenario.route.save_csv(route)
         files["route"] = route.name
     return files

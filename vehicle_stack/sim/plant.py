@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Callable
 
@@ -32,18 +31,10 @@ def plant_step(
 
 
 def grade_lookup(road: GradeMap) -> Callable[[float], float]:
-    """p(s) of the true road for the plant's scalar steps: the same linear interpolation
-    as ``GradeMap.grade_at``, without numpy's per-call overhead (100 Hz for an hour)."""
-    road_s = road.s_m.tolist()
-    road_g = road.grade.tolist()
+    """p(s) of the true road for the plant's scalar steps (``GradeMap.grade_and_slope_at``:
+    ``grade_at``'s numbers without numpy's per-call overhead, 100 Hz for an hour)."""
 
     def grade_at(s: float) -> float:
-        i = bisect.bisect_right(road_s, s)
-        if i <= 0:
-            return float(road_g[0])
-        if i >= len(road_s):
-            return float(road_g[-1])
-        w = (s - road_s[i - 1]) / (road_s[i] - road_s[i - 1])
-        return float(road_g[i - 1] + w * (road_g[i] - road_g[i - 1]))
+        return road.grade_and_slope_at(s)[0]
 
     return grade_at
