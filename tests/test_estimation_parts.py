@@ -86,6 +86,29 @@ def test_profile_matcher_finds_a_known_shift() -> None:
         assert fix.shift_m == pytest.approx(true_offset, abs=max(3 * fix.std_m, 0.5))
 
 
+def test_profile_matcher_removes_a_tilt_of_the_map_error() -> None:
+    """An elevation-data map's error is smooth: over one window mostly an offset and a
+    tilt of the grade. The default (detrend) ignores the tilt; mean removal alone is
+    pulled off by it, and an exact map keeps its tilt when detrend is off."""
+    s = np.arange(0.0, 3001.0, 1.0)
+    grade = 0.04 * np.sin(2 * np.pi * s / 700.0)  # long hills: a window sees part of one
+    truth = GradeMap(s, np.cumsum(grade), grade)
+    tilted = GradeMap(s, truth.altitude_m, grade + 4e-6 * (s - 1000.0))  # +-0.4 % error
+    shifts: dict[bool, list[float]] = {True: [], False: []}
+    for detrend in shifts:
+        config = MatchConfig(window_m=400.0, every_m=50.0, detrend=detrend)
+        matcher = GradeProfileMatcher(tilted, config)
+        for s_true in np.arange(500.0, 1500.0, 0.5):
+            matcher.add(s_true, math.asin(truth.grade_at(s_true)))
+            if matcher.due():
+                fix = matcher.match(s_true, s_true)  # the estimate is right
+                if fix is not None:
+                    shifts[detrend].append(fix.shift_m)
+    assert len(shifts[True]) >= 3 and len(shifts[False]) >= 3
+    assert np.max(np.abs(shifts[True])) < 0.3
+    assert np.max(np.abs(shifts[False])) > 1.0
+
+
 def test_profile_matcher_gives_no_fix_on_a_flat_road() -> None:
     s = np.arange(0.0, 2001.0, 5.0)
     flat = GradeMap(s, np.zeros_like(s), np.zeros_like(s))

@@ -5,13 +5,19 @@ value at a time, and the same accelerometer and wheel information also reaches t
 through its process model and speed updates. Terrain-referenced navigation instead
 compares a whole stretch: the inclination measured over the last ``window_m`` of odometer
 distance is slid along the map, and the shift with the least squared difference is a
-position fix. Means are removed from both profiles, so an accelerometer bias or a
-smooth map error does not move the fix. Its variance comes from the least-squares fit
-(residual variance over the profile's slope energy), inflated by n / n_eff for the
-residuals' own correlation along the road (a map error is smooth over hundreds of
-metres: 200 residuals may be worth a handful of independent ones), and never below
-what the map's stated accuracy allows. An ambiguous match (a second minimum almost as
-good), a minimum at the edge of the search or a featureless stretch gives no fix at all.
+position fix. Means are removed from both profiles, so an accelerometer bias does not
+move the fix, and by default (``detrend``) so are their linear trends over the window:
+the error of a map from elevation data is smooth over a kilometre and more, so over one
+window it is mostly an offset and a tilt of the grade, as a linearly drifting
+accelerometer bias (the paper's b t) is. On the bundled hilly drive this takes the
+position RMSE from 5.3 to 2.9 m. On an exact map (the paper's simulation) the tilt is
+real road, the long hills' shape: there ``detrend = false`` (RMSE 0.35 against 0.67 m).
+Its variance comes from the least-squares fit (residual variance over the profile's
+slope energy), inflated by n / n_eff for the residuals' own correlation along the road
+(a map error is smooth over hundreds of metres: 200 residuals may be worth a handful of
+independent ones), and never below what the map's stated accuracy allows. An ambiguous
+match (a second minimum almost as good), a minimum at the edge of the search or a
+featureless stretch gives no fix at all.
 Pure numpy: arrays in, a fix out.
 """
 
@@ -42,6 +48,9 @@ class MatchConfig:
     ambiguity_ratio: float = 1.5  # second-best minimum must be this much worse
     map_grade_std: float = 0.008  # the map's grade error (2 m RMSE elevation data)
     map_error_corr_m: float = 150.0  # and its correlation length along the road
+    # remove the linear trend of both profiles too (maps from elevation data; off for a
+    # map that is the road itself, as in the paper's simulation)
+    detrend: bool = True
 
 
 @dataclass(frozen=True)
@@ -119,7 +128,16 @@ class GradeProfileMatcher:
         th_buf = np.fromiter(self._theta, float)
         grid = np.arange(s_buf[-1] - c.window_m, s_buf[-1] + 1e-9, c.spacing_m)
         measured = np.interp(grid, s_buf, th_buf)
-        return grid, measured - measured.mean()
+        return grid, self._centre(measured[None, :])[0]
+
+    def _centre(self, rows: Array) -> Array:
+        """Each row minus its mean and (``detrend``) its least-squares linear trend."""
+        centred = rows - rows.mean(axis=1, keepdims=True)
+        if not self.config.detrend:
+            return centred
+        x = np.arange(rows.shape[1], dtype=float)
+        x -= x.mean()
+        return centred - np.outer(centred @ x / float(x @ x), x)
 
     def _best_shift(
         self, grid: Array, measured: Array, road: Array, shifts: Array, step: float, eps: float
@@ -130,7 +148,7 @@ class GradeProfileMatcher:
         if where.min() < self.grade_map.s_min or where.max() > self.grade_map.s_max:
             return None
         profile = np.arcsin(np.asarray(self.grade_map.grade_at(where)))
-        profile -= profile.mean(axis=1, keepdims=True)
+        profile = self._centre(profile)
         ssd = ((profile - measured[None, :]) ** 2).sum(axis=1)
         k = int(np.argmin(ssd))
         # flatness of the stretch matched (not of the whole search: a global search over

@@ -4,6 +4,10 @@ Ten runs (seeds 1..N) of the ``paper-sim`` scenario, each simulated to a CAN log
 replayed through the stack; per run the RMSE of velocity integration (the paper's
 baseline), of the default map-aided estimator and of the paper's EKF ([s, v] with
 theta_m, ``estimator.kind = "ekf"``). Paper: 0.83 m vs 0.14 m on average.
+
+As in the paper's simulation the map is the road itself (exact), so the profile matcher
+keeps the long hills' tilt (``matching.detrend = false``; the default removes it, as
+suits a map from elevation data, whose error over a window is mostly a tilt).
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from vehicle_stack.config import Config, EstimatorConfig
+from vehicle_stack.estimation.map_matching import MatchConfig
 from vehicle_stack.experiments import output_and_runs
 from vehicle_stack.replay import resolve_inputs, run_replay
 from vehicle_stack.sim.export import simulate_to_log
@@ -22,7 +27,7 @@ PAPER_MEAN = {"rmse_vi_m": 0.83, "rmse_ekf_m": 0.14}
 
 def run(out_dir: Path, runs: int | None) -> dict[str, Any]:
     out_dir, n = output_and_runs(out_dir, NAME, runs, 10)
-    default = Config()
+    default = Config(estimator=EstimatorConfig(matching=MatchConfig(detrend=False)))
     paper = Config(estimator=EstimatorConfig(kind="ekf", map_matching=False))
     rows = []
     for seed in range(1, n + 1):
