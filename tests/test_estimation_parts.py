@@ -185,6 +185,30 @@ def test_odometry_filter_learns_the_scale_from_fixes() -> None:
     assert math.sqrt(g.P[0, 0]) == pytest.approx(0.01 * 5000.0, rel=0.05)
 
 
+def test_odometry_filter_is_honest_about_correlated_fixes() -> None:
+    """Fixes 200 m apart from 800 m windows share three quarters of their error. Taken as
+    independent, the filter's 2-sigma band soon stops covering the error; with the
+    windows' overlap as the correlation of the fix-error state it does."""
+    from vehicle_stack.estimation.odometry_filter import OdometryFilter, OdometryNoise
+
+    rho, std, n_fix = 0.75, 5.0, 400
+    coverage = {}
+    for correlation in (0.0, rho):
+        rng = np.random.default_rng(7)
+        f = OdometryFilter(OdometryNoise(initial_eps_std=0.001), 0.0)
+        err, s_true, inside = 0.0, 0.0, []
+        for k in range(n_fix):
+            err = rho * err + rng.normal(0.0, std * math.sqrt(1.0 - rho**2)) if k else 0.0
+            for _ in range(20):  # 200 m at 10 m/s, 10 Hz
+                s_true += 1.0
+                f.predict(1.0, 0.02, 0.1)
+            f.update_position(s_true + err - f.x[0], std, force=True, correlation=correlation)
+            inside.append(abs(f.x[0] - s_true) <= 2.0 * math.sqrt(f.P[0, 0]))
+        coverage[correlation] = float(np.mean(inside[50:]))
+    assert coverage[rho] >= 0.9
+    assert coverage[0.0] < 0.8
+
+
 def test_experiment_paper_localization_rows(tmp_path, capsys) -> None:
     import json
 

@@ -85,6 +85,7 @@ class Estimator:
         self.located = cfg.start == "known" or not self.map_aided
         self._candidate_offset_m: float | None = None  # first global match, to be confirmed
         self._ekf_started = False  # the EKF predicts from the first wheel speed on
+        self._last_fix_odo = -math.inf  # odometer at the last fix taken (map odometry)
 
     def _bias_correction(self, t: float) -> float:
         """The paper's calibrated bias b(t) = b0 + b1 t (only without the bias state)."""
@@ -231,7 +232,14 @@ class Estimator:
             if fix is not None:
                 self.last_fix = fix
                 force = self._fix_rejections >= self.config.gate_recovery_fixes
-                inn = filt.update_position(fix.shift_m, fix.std_m, force)
+                if isinstance(filt, OdometryFilter):
+                    # windows this far apart share this much of their road and noise
+                    window = self.config.matching.window_m
+                    rho = max(0.0, 1.0 - (odo - self._last_fix_odo) / window)
+                    self._last_fix_odo = odo
+                    inn = filt.update_position(fix.shift_m, fix.std_m, force, rho)
+                else:
+                    inn = filt.update_position(fix.shift_m, fix.std_m, force)
                 self._fix_rejections = 0 if inn.accepted else self._fix_rejections + 1
                 self._count("position_fix", inn)
 

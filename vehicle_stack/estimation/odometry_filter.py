@@ -1,4 +1,4 @@
-"""Odometry + map-matching filter: state [s, eps] (beyond the paper).
+"""Odometry + map-matching filter: state [s, eps, f] (beyond the paper).
 
 The wheels give the distance driven up to their scale error eps (v_m = (1 + eps) v); the
 grade-profile matcher gives position fixes. A Kalman filter over [s, eps] drives the
@@ -11,8 +11,18 @@ covariance grows honestly with distance where the road is flat and nothing corre
 
 Process, per wheel-speed sample (ds_m the trapezoid distance of the wheel speeds):
     s' = s + ds_m / (1 + eps),   eps' = eps + w_eps
-Measurement: a position fix, s_true = s + shift.
-Pure numpy, Joseph-form updates.
+Measurement: a position fix, s_fix = s + f + n.
+
+f is the fix's own error. Fixes are not independent: each compares the last 800 m of
+road with the map, 200 m after the previous one, so consecutive fixes share three
+quarters of their window, of its sensor noise and of the map's error along it. Taken as
+independent, the filter counted the same error four times and followed it (its 2-sigma
+band covered the error 56-66 % of the time on the hilly drive). So f is a state: at each
+fix it decays by the windows' overlap rho (f' = rho f + w, var w = sigma^2 (1 - rho^2),
+sigma the fix's std: a first-order Gauss-Markov error, rho = 1 - distance / window, the
+correlation of two averages over windows that far apart), and a small white part n
+(``fix_white_fraction`` of the variance) keeps the update regular. Pure numpy,
+Joseph-form updates.
 """
 
 from __future__ import annotations
@@ -29,6 +39,7 @@ class OdometryNoise:
     initial_s_std_m: float = 0.5
     initial_eps_std: float = 0.01  # tires: +-1 % is a worn or under-inflated tire
     eps_rw_per_sqrt_m: float = 1e-6  # slow change of the scale (pressure, temperature)
+    fix_white_fraction: float = 0.05  # share of a fix's variance that is its own (white)
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -37,12 +48,12 @@ class OdometryNoise:
 
 
 class OdometryFilter:
-    n = 2
+    n = 3
 
     def __init__(self, noise: OdometryNoise, s0_m: float) -> None:
         self.noise = noise
-        self.x = np.array([s0_m, 0.0])
-        self.P = np.diag([noise.initial_s_std_m**2, noise.initial_eps_std**2])
+        self.x = np.array([s0_m, 0.0, 0.0])
+        self.P = np.diag([noise.initial_s_std_m**2, noise.initial_eps_std**2, 0.0])
 
     @property
     def eps(self) -> float:
@@ -53,21 +64,35 @@ class OdometryFilter:
         if ds_m <= 0.0 and dt <= 0.0:
             return
         eps = self.x[1]
-        F = np.array([[1.0, -ds_m / (1.0 + eps) ** 2], [0.0, 1.0]])
+        F = np.eye(3)
+        F[0, 1] = -ds_m / (1.0 + eps) ** 2
         self.x[0] += ds_m / (1.0 + eps)
-        Q = np.diag([(wheel_std * dt) ** 2, self.noise.eps_rw_per_sqrt_m**2 * abs(ds_m)])
+        Q = np.diag([(wheel_std * dt) ** 2, self.noise.eps_rw_per_sqrt_m**2 * abs(ds_m), 0.0])
         self.P = F @ self.P @ F.T + Q
 
-    def update_position(self, shift_m: float, std_m: float, force: bool = False) -> Innovation:
-        """A position fix: the true s is the estimate plus shift_m (std std_m)."""
-        H = np.array([1.0, 0.0])
-        PHt = self.P @ H
-        s_var = float(H @ PHt) + std_m**2
-        nis = shift_m**2 / s_var
+    def update_position(
+        self, shift_m: float, std_m: float, force: bool = False, correlation: float = 0.0
+    ) -> Innovation:
+        """A position fix: the true s is the estimate plus shift_m (std std_m), its error
+        correlated by ``correlation`` (0..1) with the previous fix's."""
+        rho = min(max(correlation, 0.0), 1.0)
+        var = std_m**2
+        white = self.noise.fix_white_fraction * var
+        # the fix error's own step: f' = rho f + w
+        x, P = self.x.copy(), self.P.copy()
+        x[2] *= rho
+        P[2, :] *= rho
+        P[:, 2] *= rho
+        P[2, 2] += (var - white) * (1.0 - rho**2)
+        H = np.array([1.0, 0.0, 1.0])
+        y = shift_m - x[2]
+        PHt = P @ H
+        s_var = float(H @ PHt) + white
+        nis = y * y / s_var
         if nis > CHI2_1DOF_999 and not force:
-            return Innovation(shift_m, s_var, nis, False)
+            return Innovation(y, s_var, nis, False)
         K = PHt / s_var
-        self.x = self.x + K * shift_m
-        IKH = np.eye(2) - np.outer(K, H)
-        self.P = IKH @ self.P @ IKH.T + std_m**2 * np.outer(K, K)
-        return Innovation(shift_m, s_var, nis, True)
+        IKH = np.eye(3) - np.outer(K, H)
+        self.x = x + K * y
+        self.P = IKH @ P @ IKH.T + white * np.outer(K, K)
+        return Innovation(y, s_var, nis, True)

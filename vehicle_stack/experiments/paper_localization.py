@@ -5,9 +5,11 @@ replayed through the stack; per run the RMSE of velocity integration (the paper'
 baseline), of the default map-aided estimator and of the paper's EKF ([s, v] with
 theta_m, ``estimator.kind = "ekf"``). Paper: 0.83 m vs 0.14 m on average.
 
-As in the paper's simulation the map is the road itself (exact), so the profile matcher
-keeps the long hills' tilt (``matching.detrend = false``; the default removes it, as
-suits a map from elevation data, whose error over a window is mostly a tilt).
+As in the paper's simulation the map is the road itself (exact), and the matcher is told
+so: no grade error of the map (``matching.map_grade_std = 0``; the default assumes 2 m
+RMSE elevation data) and the long hills' tilt kept (``matching.detrend = false``; the
+default removes it, as suits a map from elevation data, whose error over a window is
+mostly a tilt).
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ PAPER_MEAN = {"rmse_vi_m": 0.83, "rmse_ekf_m": 0.14}
 
 def run(out_dir: Path, runs: int | None) -> dict[str, Any]:
     out_dir, n = output_and_runs(out_dir, NAME, runs, 10)
-    default = Config(estimator=EstimatorConfig(matching=MatchConfig(detrend=False)))
+    exact_map = MatchConfig(map_grade_std=0.0, detrend=False)
+    default = Config(estimator=EstimatorConfig(matching=exact_map))
     paper = Config(estimator=EstimatorConfig(kind="ekf", map_matching=False))
     rows = []
     for seed in range(1, n + 1):
