@@ -109,6 +109,30 @@ def test_profile_matcher_removes_a_tilt_of_the_map_error() -> None:
     assert np.max(np.abs(shifts[False])) > 1.0
 
 
+@pytest.mark.parametrize("detrend", [False, True])
+@pytest.mark.parametrize("wavelength", [600.0, 1300.0])
+def test_profile_matcher_reports_an_honest_fix_std(detrend: bool, wavelength: float) -> None:
+    """Monte Carlo on an exact map with white inclination noise: the spread of the fixes
+    is the std the matcher reports (with the trend removed too: the information is that
+    of the map's centred slope, not of the detrended profile's slope)."""
+    s = np.arange(0.0, 4001.0, 1.0)
+    grade = 0.04 * np.sin(2 * np.pi * s / wavelength)
+    gm = GradeMap(s, np.cumsum(grade), grade)
+    rng = np.random.default_rng(3)
+    shifts, stds = [], []
+    for _ in range(150):
+        config = MatchConfig(map_grade_std=0.0, detrend=detrend, search_m=60.0)
+        matcher = GradeProfileMatcher(gm, config)
+        for x in np.arange(1290.0, 2100.01, 2.0):
+            matcher.add(x, math.asin(gm.grade_at(x)) + rng.normal(0.0, 0.01))
+        fix = matcher.match(2100.0, 2100.0)
+        assert fix is not None
+        shifts.append(fix.shift_m)
+        stds.append(fix.std_m)
+    ratio = np.std(shifts) / math.sqrt(np.mean(np.square(stds)))
+    assert 0.75 < ratio < 1.3
+
+
 def test_profile_matcher_gives_no_fix_on_a_flat_road() -> None:
     s = np.arange(0.0, 2001.0, 5.0)
     flat = GradeMap(s, np.zeros_like(s), np.zeros_like(s))

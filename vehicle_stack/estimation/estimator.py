@@ -236,8 +236,9 @@ class Estimator:
                     # windows this far apart share this much of their road and noise
                     window = self.config.matching.window_m
                     rho = max(0.0, 1.0 - (odo - self._last_fix_odo) / window)
-                    self._last_fix_odo = odo
                     inn = filt.update_position(fix.shift_m, fix.std_m, force, rho)
+                    if inn.accepted:  # f is that of the last fix taken
+                        self._last_fix_odo = odo
                 else:
                     inn = filt.update_position(fix.shift_m, fix.std_m, force)
                 self._fix_rejections = 0 if inn.accepted else self._fix_rejections + 1
@@ -257,11 +258,16 @@ class Estimator:
         if previous is None or abs(offset - previous) > tolerance:
             return
         self.last_fix = fix
-        filt.x[0] = fix.shift_m
-        filt.P[0, :] = 0.0
-        filt.P[:, 0] = 0.0
         # known only as well as the two matches were checked to agree
-        filt.P[0, 0] = max(fix.std_m, tolerance) ** 2
+        var = max(fix.std_m, tolerance) ** 2
+        if isinstance(filt, OdometryFilter):
+            filt.anchor(fix.shift_m, var)
+            self._last_fix_odo = odo
+        else:
+            filt.x[0] = fix.shift_m
+            filt.P[0, :] = 0.0
+            filt.P[:, 0] = 0.0
+            filt.P[0, 0] = var
         self.located = True
 
     def _theta_std(self, theta: float, sensor_std: float) -> float:

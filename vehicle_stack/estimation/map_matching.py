@@ -52,6 +52,13 @@ class MatchConfig:
     # map that is the road itself, as in the paper's simulation)
     detrend: bool = True
 
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not isinstance(value, bool) and not value >= 0.0:
+                raise ValueError(f"{name} must be >= 0")
+        if not self.spacing_m > 0.0 or self.window_m < 4.0 * self.spacing_m:
+            raise ValueError("spacing_m must be > 0 and window_m at least 4 spacings")
+
 
 @dataclass(frozen=True)
 class Fix:
@@ -147,8 +154,8 @@ class GradeProfileMatcher:
         where = road[None, :] + shifts[:, None]
         if where.min() < self.grade_map.s_min or where.max() > self.grade_map.s_max:
             return None
-        profile = np.arcsin(np.asarray(self.grade_map.grade_at(where)))
-        profile = self._centre(profile)
+        raw = np.arcsin(np.asarray(self.grade_map.grade_at(where)))
+        profile = self._centre(raw)
         ssd = ((profile - measured[None, :]) ** 2).sum(axis=1)
         k = int(np.argmin(ssd))
         # flatness of the stretch matched (not of the whole search: a global search over
@@ -174,9 +181,11 @@ class GradeProfileMatcher:
         denom = a - 2.0 * b + d
         frac = 0.5 * (a - d) / denom if denom > 0 else 0.0
         shift = float(shifts[k] + frac * step)
-        n = grid.size
-        resid_var = float(ssd[k]) / max(n - 2, 1)
-        slope = np.gradient(profile[k], c.spacing_m / (1.0 + eps))
+        fitted = 3 if c.detrend else 2  # shift, mean (and trend)
+        resid_var = float(ssd[k]) / max(grid.size - fitted, 1)
+        # the residual's sensitivity to the shift: the map's slope, centred as the
+        # profiles are (a trend or mean in the slope is removed with them, no information)
+        slope = self._centre(np.gradient(raw[k], c.spacing_m / (1.0 + eps))[None, :])[0]
         info = float(slope @ slope)
         if info <= 0.0:
             return None

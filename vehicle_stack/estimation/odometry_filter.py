@@ -17,7 +17,7 @@ f is the fix's own error. Fixes are not independent: each compares the last 800 
 road with the map, 200 m after the previous one, so consecutive fixes share three
 quarters of their window, of its sensor noise and of the map's error along it. Taken as
 independent, the filter counted the same error four times and followed it (its 2-sigma
-band covered the error 56-66 % of the time on the hilly drive). So f is a state: at each
+band covered the error 56-80 % of the time on the hilly drive, seeds 1-3). So f is a state: at each
 fix it decays by the windows' overlap rho (f' = rho f + w, var w = sigma^2 (1 - rho^2),
 sigma the fix's std: a first-order Gauss-Markov error, rho = 1 - distance / window, the
 correlation of two averages over windows that far apart), and a small white part n
@@ -45,6 +45,8 @@ class OdometryNoise:
         for name, value in vars(self).items():
             if not value >= 0.0:
                 raise ValueError(f"{name} must be >= 0")
+        if not 0.0 < self.fix_white_fraction <= 1.0:
+            raise ValueError("fix_white_fraction must be in (0, 1]")
 
 
 class OdometryFilter:
@@ -69,6 +71,15 @@ class OdometryFilter:
         self.x[0] += ds_m / (1.0 + eps)
         Q = np.diag([(wheel_std * dt) ** 2, self.noise.eps_rw_per_sqrt_m**2 * abs(ds_m), 0.0])
         self.P = F @ self.P @ F.T + Q
+
+    def anchor(self, s_m: float, var: float) -> None:
+        """Position known from a fix (a global start's lock): s = s_m, its error that
+        fix's error, which the next fix, sharing most of its window, shares too."""
+        self.x[0], self.x[2] = s_m, 0.0
+        self.P[[0, 2], :] = 0.0
+        self.P[:, [0, 2]] = 0.0
+        self.P[0, 0] = self.P[2, 2] = var
+        self.P[0, 2] = self.P[2, 0] = -var  # e_s = f_lock, e_f = -f_lock
 
     def update_position(
         self, shift_m: float, std_m: float, force: bool = False, correlation: float = 0.0
