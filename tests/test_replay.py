@@ -63,6 +63,10 @@ def test_replay_json_has_the_documented_keys(paper_replay: ReplayRun) -> None:
         "modes",
     }
     assert isinstance(r["frames_rejected"], dict)
+    est = r["estimation"]
+    assert set(est) == {"updates", "gated", "no_fix", "inputs_refused", "theta_off_map"}
+    assert est["updates"]["position_fix"] > 0  # the matcher located the car on paper-sim
+    assert sum(est["gated"].values()) <= sum(est["updates"].values())
     assert len(r["commands_sha256"]) == 64
     int(r["commands_sha256"], 16)
 

@@ -19,6 +19,7 @@ from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
+from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.grade_map import GradeMap
 from vehicle_stack.logs import log_stem, read_log, write_log
 from vehicle_stack.pipeline import MAX_GAP_S, MAX_TIMESTAMP, Pipeline
@@ -128,6 +129,19 @@ def _percentile_us(ns: Sequence[int], q: float) -> float:
     return float(np.percentile(np.asarray(ns) / 1e3, q)) if ns else 0.0
 
 
+def estimation_counts(est: Estimator) -> dict[str, Any]:
+    """What the estimator did with its inputs: updates and gated ones by measurement,
+    position fixes the profile matcher gave none for (by reason), inputs refused."""
+    matcher = est.matcher
+    return {
+        "updates": dict(sorted(est.updates.items())),
+        "gated": dict(sorted(est.gated.items())),
+        "no_fix": dict(sorted(matcher.rejected.items())) if matcher is not None else {},
+        "inputs_refused": dict(sorted(est.rejected.items())),
+        "theta_off_map": est.left_map,
+    }
+
+
 def run_replay(
     inputs: ReplayInputs,
     config: Config,
@@ -213,6 +227,7 @@ def run_replay(
         "estimator": config.estimator.kind,
         "ekf": pipeline.ekf_errors.summary(),
         "dead_reckoning": pipeline.dr_errors.summary(),
+        "estimation": estimation_counts(pipeline.estimator),
         "control": {
             "commands": len(commands),
             "solve_us_p50": _percentile_us(pipeline.solve_ns, 50),

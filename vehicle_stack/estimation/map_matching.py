@@ -153,6 +153,11 @@ class GradeProfileMatcher:
         c = self.config
         where = road[None, :] + shifts[:, None]
         if where.min() < self.grade_map.s_min or where.max() > self.grade_map.s_max:
+            # the search reaches past the map's end (the first window of a drive that
+            # starts at the map's start): no fix. Searching only the shifts on the map was
+            # tried: on the bundled drive that first fix, on a poorly mapped stretch, is
+            # 8 m off and took the RMSE from 3.0 to 9.9 m
+            self.rejected["off_map"] += 1
             return None
         raw = np.arcsin(np.asarray(self.grade_map.grade_at(where)))
         profile = self._centre(raw)
