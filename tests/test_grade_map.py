@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -9,13 +10,17 @@ import numpy as np
 import pytest
 
 import vehicle_stack
+from vehicle_stack.cli import main
 from vehicle_stack.errors import InputError
 from vehicle_stack.grade_map import (
     EARTH_RADIUS_M,
+    MAX_ABS_GRADE,
     GradeMap,
     build_map,
+    build_map_report,
     haversine_m,
     load_track,
+    map_from_track,
 )
 
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -218,6 +223,144 @@ def test_from_track_errors() -> None:
         GradeMap.from_track([45.0, 45.1], [7.0, 7.0], [1.0])
 
 
+# ---------------------------------------------------------------------- real-track artefacts
+def test_altitude_outliers_are_rejected_and_counted() -> None:
+    """A run of three -111 m "no fix" readings and one reading 40 m off on a 5 % climb: no
+    road joins them to their neighbours 10 m away, so they are rejected (and counted) and
+    the map is the climb itself (the builder as shipped put the grade at the 0.3 clip)."""
+    lat, lon, alt = north_line(slope=0.05)
+    alt[[60, 61, 62]] = -111.0
+    alt[140] += 40.0
+    m, report = map_from_track(lat, lon, alt)
+    assert report.altitude_outliers == 4
+    assert report.altitude_readings == lat.size
+    assert not report.held_altitude
+    np.testing.assert_allclose(m.grade, math.sin(math.atan(0.05)), atol=1e-6)
+    assert m.altitude_m.min() > 199.0
+
+
+def test_outliers_at_the_start_and_a_track_with_no_consistent_altitude() -> None:
+    lat, lon, alt = north_line(slope=0.02)
+    alt[:2] = 90.0  # the receiver's first altitudes, before it converged
+    m, report = map_from_track(lat, lon, alt)
+    assert report.altitude_outliers == 2
+    assert m.s_min == pytest.approx(2 * 10.0 * math.hypot(1.0, 0.02), abs=0.1)
+    np.testing.assert_allclose(m.grade, math.sin(math.atan(0.02)), atol=1e-6)
+    with pytest.raises(InputError, match="consistent altitude"):
+        GradeMap.from_track([45.0, 45.0001], [7.0, 7.0], [100.0, 200.0])
+
+
+def held_descent(
+    fix_every: int = 10, refresh: int = 6
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """A 3 km descent at -3 % in 1 Hz rows 10 m apart, recorded like the Twizy drives: a GPS
+    fix every ``fix_every`` rows (repeated in between), the altitude rounded to whole metres
+    and refreshed only every ``refresh`` fixes (held in between, then a jump); the grade."""
+    lat, lon, true_alt = north_line(n=301, slope=-0.03)
+    row = np.arange(lat.size)
+    fix = row - row % fix_every
+    refreshed = row - row % (fix_every * refresh)
+    return lat[fix], lon[fix], np.round(true_alt[refreshed]), math.sin(math.atan(-0.03))
+
+
+def test_held_altitude_staircase_is_detected_and_joined_where_it_changes() -> None:
+    """One value held over 600 m (6 fixes), then an 18 m jump: following the staircase (as
+    the builder as shipped did) leaves spikes below -10 % that a 200 m smoothing does not
+    remove; the readings where the value changes, joined linearly, give the descent."""
+    lat, lon, alt, grade = held_descent()
+    m, report = map_from_track(lat, lon, alt, smoothing_m=200.0)
+    assert report.held_altitude
+    assert report.altitude_readings == 6  # one per held value
+    assert report.altitude_outliers == 0
+    np.testing.assert_allclose(m.grade, grade, atol=1e-4)
+    staircase = GradeMap.from_track(lat, lon, alt, smoothing_m=200.0, held_altitude=False)
+    assert staircase.grade.min() < -0.1
+
+
+def test_quantized_altitude_refreshed_at_every_fix_is_read_where_it_changes() -> None:
+    """Whole metres at every 10 m fix of a 3 % descent (0.3 m per fix) repeat on most
+    steps: detected as held, and the 1 m staircase read where it changes is 3 times closer
+    to the grade than the staircase itself (the 1 m steps, 30 or 40 m apart, remain)."""
+    lat, lon, alt, grade = held_descent(fix_every=1, refresh=1)
+    m, report = map_from_track(lat, lon, alt)
+    assert report.held_altitude
+    staircase = GradeMap.from_track(lat, lon, alt, held_altitude=False)
+    inner = (m.s_m > 100.0) & (m.s_m < 2900.0)
+    error = np.max(np.abs(m.grade[inner] - grade))
+    assert error < np.max(np.abs(staircase.grade[inner] - grade)) / 3.0
+    assert error < 0.01
+
+
+def standstill_track() -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """A 2 % climb at 10 m steps with a 60 s stop halfway: the positions jitter by up to
+    1.5 m around the stop (beating the 0.5 m repeat filter) while the altitude drifts
+    125 -> 133 -> 137 m above the road's (10, 20, then 30 s); the road length."""
+    lat, lon, alt = north_line(slope=0.02)
+    rng = np.random.default_rng(7)
+    jitter = rng.uniform(-1.5, 1.5, (2, 60)) / M_PER_DEG
+    stop_lat = lat[100] + jitter[0]
+    stop_lon = lon[100] + jitter[1] / math.cos(math.radians(45.0))
+    drift = np.repeat([0.0, 8.0, 12.0], [10, 20, 30])
+    lat = np.concatenate((lat[:100], stop_lat, lat[100:]))
+    lon = np.concatenate((lon[:100], stop_lon, lon[100:]))
+    alt = np.concatenate((alt[:100], alt[100] + drift, alt[100:]))
+    return lat, lon, alt, 2000.0 * math.hypot(1.0, 0.02)
+
+
+def test_standstill_jitter_and_altitude_drift_do_not_become_grade() -> None:
+    """The stop's cloud of positions becomes one point with the median altitude, which no
+    road joins to the readings 10 m before and after: rejected.  The builder as shipped put
+    the 12 m drift on the jitter's few metres (grade at the 0.3 clip) and counted the
+    jitter as distance."""
+    lat, lon, alt, length = standstill_track()
+    m, report = map_from_track(lat, lon, alt)
+    assert report.standstills == 1
+    assert report.altitude_outliers == 1
+    assert m.length_m == pytest.approx(5.0 * math.floor(length / 5.0))
+    np.testing.assert_allclose(m.grade, math.sin(math.atan(0.02)), atol=1e-4)
+    # standstill_m=0: the jitter is kept as distance and the drift climbs on it
+    jittery = GradeMap.from_track(lat, lon, alt, standstill_m=0.0)
+    assert jittery.length_m > length + 10.0
+    assert np.max(jittery.grade) > 0.1
+
+
+def test_corrupt_coordinate_is_dropped_and_counted() -> None:
+    """A fix at latitude 0 in the middle of a track (as in the Twizy drive
+    T1_06_30_2021_2): a jump of 5000 km out and back, dropped; a GPS dropout (a jump that
+    does not come back) is kept."""
+    lat, lon, alt = north_line()
+    lat[100:103] = 0.0  # one corrupt fix, repeated on three points
+    m, report = map_from_track(lat, lon, alt)
+    assert report.position_outliers == 3
+    assert m.length_m == pytest.approx(GradeMap.from_track(*north_line()).length_m)
+    gap = np.ones(lat.size, dtype=bool)
+    gap[50:150] = False  # 1 km without a fix
+    lat, lon, alt = north_line()
+    m, report = map_from_track(lat[gap], lon[gap], alt[gap])
+    assert report.position_outliers == 0
+    assert m.length_m == pytest.approx(GradeMap.from_track(lat, lon, alt).length_m)
+
+
+def test_map_build_json_reports_what_was_dropped(tmp_path: Path, capsys) -> None:
+    lat, lon, alt = north_line(n=101, slope=0.03)
+    alt[40] = -111.0
+    lat[70] = 0.0
+    rows = [f"{a:.9f},{b:.9f},{c:.2f}" for a, b, c in zip(lat, lon, alt, strict=True)]
+    rows[10] = f"{lat[10]:.9f},{lon[10]:.9f},"
+    track = tmp_path / "track.csv"
+    track.write_text("lat,lon,alt\n" + "\n".join(rows) + "\n")
+    out = tmp_path / "map.csv"
+    assert main(["map", "build", str(track), "--out", str(out), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["track_points"] == 101
+    assert result["invalid_points"] == 1
+    assert result["position_outliers"] == 1
+    assert result["altitude_outliers"] == 1
+    assert result["held_altitude"] is False
+    assert result["grade_min"] == pytest.approx(math.sin(math.atan(0.03)), abs=1e-4)
+    assert main(["map", "build", str(track), "--out", str(out), "--held-altitude", "yes"]) == 0
+
+
 # ---------------------------------------------------------------------- CSV files
 def test_csv_round_trip(tmp_path: Path) -> None:
     lat, lon, alt = north_line(slope=0.03)
@@ -400,7 +543,10 @@ def test_bundled_omaha_road_regenerates_from_source() -> None:
     src = needs_shared("roads", "driveplotr", "nds_drive15.csv")
     lat, lon, alt = load_track(src)
     assert lat.size == 1818
-    m = GradeMap.from_track(lat, lon, alt, spacing_m=5.0, smoothing_m=200.0)
+    m, report = map_from_track(lat, lon, alt, spacing_m=5.0, smoothing_m=200.0)
+    # a clean track: none of the real-track repairs applies, the map is the one bundled
+    assert (report.invalid_points, report.position_outliers, report.standstills) == (0, 0, 0)
+    assert (report.held_altitude, report.altitude_outliers) == (False, 0)
     bundled = GradeMap.load_csv(ROADS / "omaha_nds15.csv")
     np.testing.assert_allclose(m.s_m, bundled.s_m)
     np.testing.assert_allclose(m.altitude_m, bundled.altitude_m, atol=1e-4)
@@ -438,6 +584,51 @@ def test_real_gpx_10_with_speed_tag() -> None:
     np.testing.assert_allclose(lat, [52.330848, 52.330951, 52.331014])
     np.testing.assert_allclose(alt, [48.962041, 58.166437, 53.381747])
     assert np.all(lon > 5.54)
+
+
+TWIZY_DRIVES = sorted(p.name for p in (SHARED_DATA / "roads" / "rsk-twizy").glob("T*.csv"))
+
+
+@pytest.mark.parametrize("name", TWIZY_DRIVES or ["(no Twizy drive in the shared data)"])
+def test_real_twizy_drives_build_plausible_maps(name: str) -> None:
+    """Every Twizy drive (1 Hz rows, a GPS fix every 12-14 s, held 1 m altitudes, -111 m
+    "no fix" altitudes, corrupt coordinates) builds with the smoothing of the bundled road
+    (200 m: the fixes are 100-150 m apart, a 50 m window cannot smooth between them).
+
+    Bounds: the grade never reaches the 0.3 clip (the builder as shipped reached it on 6 of
+    the 13 drives and failed these bounds on 10).  The 100 m grade (the planner's scale) has
+    p5 and p95 between 2 and 8 % in magnitude, as a hilly city (Rabat: 0-160 m) and the real
+    Omaha road (-6/+7 %) have: neither flattened nor steeper than urban roads are built; at
+    most 1 % of the road is steeper than 12 %.  No -111 m reaches the map, the length stays
+    within the drives' 14-61 km and at most 5 % of the readings are rejected.
+    """
+    path = needs_shared("roads", "rsk-twizy", name)
+    m, report = build_map_report(path, smoothing_m=200.0)
+    assert report.held_altitude
+    assert np.max(np.abs(m.grade)) < MAX_ABS_GRADE
+    s = np.arange(m.s_min, m.s_max - 100.0, 5.0)
+    g100 = (m.altitude_at(s + 100.0) - m.altitude_at(s)) / 100.0
+    assert -0.08 < np.percentile(g100, 5) < -0.02
+    assert 0.02 < np.percentile(g100, 95) < 0.08
+    assert np.percentile(np.abs(g100), 99) < 0.12
+    assert m.altitude_m.min() > -10.0
+    assert 14e3 < m.length_m < 62e3
+    assert report.altitude_outliers <= report.altitude_readings // 20
+
+
+def test_real_twizy_outliers_and_corrupt_coordinates_are_counted() -> None:
+    """The -111 m runs of T1_06_30_2021_1 (one) and _2 (two) are rejected; _2's four rows
+    at latitude 0 and T3_06_07_2021's three at longitude 1555.6 are dropped and counted."""
+    one = needs_shared("roads", "rsk-twizy", "T1_06_30_2021_1.csv")
+    lat, lon, alt = load_track(one)
+    _, report = map_from_track(lat, lon, alt)
+    assert np.count_nonzero(alt == -111.0) == 40
+    assert report.altitude_outliers >= 1
+    _, report = build_map_report(one.with_name("T1_06_30_2021_2.csv"))
+    assert report.position_outliers == 4
+    assert report.altitude_outliers >= 2
+    _, report = build_map_report(one.with_name("T3_06_07_2021.csv"))
+    assert report.invalid_points == 3
 
 
 def test_scalar_lookup_is_grade_at_and_dgrade_ds_at_bit_for_bit() -> None:

@@ -20,7 +20,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, overload
+from typing import Any, NamedTuple, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -36,8 +36,21 @@ EARTH_RADIUS_M = 6371008.8
 #: Grades are clipped to this magnitude by :meth:`GradeMap.from_altitude` (30 % is steeper than
 #: any public road a car is driven on; larger values are GPS altitude artefacts).
 MAX_ABS_GRADE = 0.3
-#: Track points closer than this to the last kept point are dropped (standstill GPS jitter).
+#: Track points closer than this to the last kept point are dropped (repeated fixes).
 MIN_POINT_SPACING_M = 0.5
+#: Altitude readings may disagree by this much beyond what the road's grade explains (GPS
+#: altitude noise between nearby fixes); a larger disagreement is physically impossible.
+ALTITUDE_TOLERANCE_M = 5.0
+#: A standing car reports a cloud of positions this wide (GPS jitter), see :func:`map_from_track`.
+STANDSTILL_RADIUS_M = 5.0
+#: A held altitude is assumed when at least this share of the moving steps repeat the altitude.
+HELD_REPEAT_SHARE = 0.5
+#: A fix farther than this many typical steps from both its neighbours, which are close to each
+#: other, is a corrupt coordinate (a jump out and back).
+POSITION_SPIKE_STEPS = 100.0
+#: The outlier search looks back this many readings: longer runs of inconsistent readings are
+#: kept (and a jump is accepted) rather than rejected.
+_MAX_OUTLIER_RUN = 100
 
 _MAP_COLUMNS = ("s_m", "altitude_m", "grade")
 _LAT_NAMES = ("lat", "latitude", "lat_deg")
@@ -235,57 +248,23 @@ class GradeMap:
         *,
         spacing_m: float = 5.0,
         smoothing_m: float = 50.0,
+        standstill_m: float = STANDSTILL_RADIUS_M,
+        held_altitude: bool | None = None,
     ) -> GradeMap:
         """Build a map from a GPS track (WGS84 latitude/longitude in degrees, altitude in m).
 
-        1. Points with a non-finite or out-of-range latitude/longitude/altitude are dropped.
-        2. Points closer than 0.5 m (haversine) to the last kept point are dropped, which
-           removes repeated fixes and standstill jitter that would otherwise add distance.
-        3. The horizontal distance ``h`` is the cumulated haversine distance (mean Earth radius
-           6371008.8 m) between consecutive kept points.
-        4. The altitude is smoothed over ``h`` as in :meth:`from_altitude`, and the along-road
-           distance is ``s = cumsum(sqrt(dh**2 + dz**2))`` with ``dz`` taken from the
-           *smoothed* altitude, so that GPS altitude noise does not inflate ``s``.
-        5. :meth:`from_altitude` is applied to the raw altitudes over ``s`` (one smoothing of
-           the final profile; step 4's smoothing only serves to measure ``s``).
-
-        The map starts at ``s = 0`` at the first kept point.
+        :func:`map_from_track` without its report (the steps are described there).
         """
-        lat, lon, alt = _float_arrays(
-            ("lat_deg", lat_deg), ("lon_deg", lon_deg), ("alt", altitude_m)
+        gm, _ = map_from_track(
+            lat_deg,
+            lon_deg,
+            altitude_m,
+            spacing_m=spacing_m,
+            smoothing_m=smoothing_m,
+            standstill_m=standstill_m,
+            held_altitude=held_altitude,
         )
-        if not len(lat) == len(lon) == len(alt):
-            raise InputError(
-                f"from_track: lat, lon and altitude differ in length ({len(lat)}, {len(lon)}, "
-                f"{len(alt)})"
-            )
-        with np.errstate(invalid="ignore"):
-            ok = (
-                np.isfinite(lat)
-                & np.isfinite(lon)
-                & np.isfinite(alt)
-                & (np.abs(lat) <= 90.0)
-                & (np.abs(lon) <= 180.0)
-            )
-        lat, lon, alt = lat[ok], lon[ok], alt[ok]
-        if len(lat) < 2:
-            raise InputError(
-                f"from_track: needs at least 2 points with latitude, longitude and altitude, "
-                f"got {len(lat)}"
-            )
-        keep = _keep_moving(np.radians(lat), np.radians(lon), MIN_POINT_SPACING_M)
-        lat, lon, alt = lat[keep], lon[keep], alt[keep]
-        if len(lat) < 2:
-            raise InputError(
-                f"from_track: all points lie within {MIN_POINT_SPACING_M} m of the first one"
-            )
-        dh = haversine_m(lat[:-1], lon[:-1], lat[1:], lon[1:])
-        h = np.concatenate(([0.0], np.cumsum(dh)))
-        grid, z_grid = _smooth_profile(h, alt, spacing_m, smoothing_m)
-        z_smooth = np.interp(h, grid, z_grid)
-        dz = np.diff(z_smooth)
-        s = np.concatenate(([0.0], np.cumsum(np.hypot(dh, dz))))
-        return cls.from_altitude(s, alt, spacing_m=spacing_m, smoothing_m=smoothing_m)
+        return gm
 
     # ------------------------------------------------------------------ file I/O
     def save_csv(self, path: PathLike) -> None:
@@ -375,30 +354,218 @@ def load_track(path: PathLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     return lat, lon, alt
 
 
+@dataclass(frozen=True)
+class TrackReport:
+    """What :func:`map_from_track` did with the points of a track.
+
+    Every dropped or rejected point is counted here (nothing is discarded silently):
+
+    - ``points``: points given;
+    - ``invalid_points``: dropped for a missing (non-finite) or out-of-range latitude,
+      longitude or altitude;
+    - ``position_outliers``: dropped as corrupt coordinates (a jump out and back);
+    - ``kept_points``: the points the distance runs through (the others repeat a fix or
+      jitter at a standstill);
+    - ``standstills``: places (a standstill's cloud of positions, or one repeated fix) whose
+      disagreeing altitudes were merged into their median;
+    - ``held_altitude``: whether the altitude was taken as held, given or detected;
+    - ``altitude_readings``: the altitude readings (one per kept point, or with a held
+      altitude one per run of points repeating a value), of which
+    - ``altitude_outliers`` were rejected as physically inconsistent with the others.
+    """
+
+    points: int
+    invalid_points: int
+    position_outliers: int
+    kept_points: int
+    standstills: int
+    held_altitude: bool
+    altitude_readings: int
+    altitude_outliers: int
+
+
+def map_from_track(
+    lat_deg: npt.ArrayLike,
+    lon_deg: npt.ArrayLike,
+    altitude_m: npt.ArrayLike,
+    *,
+    spacing_m: float = 5.0,
+    smoothing_m: float = 50.0,
+    standstill_m: float = STANDSTILL_RADIUS_M,
+    held_altitude: bool | None = None,
+) -> tuple[GradeMap, TrackReport]:
+    """Build a map from a GPS track (WGS84 latitude/longitude in degrees, altitude in m) and
+    report what was dropped or rejected (:class:`TrackReport`).
+
+    Real tracks carry GPS artefacts that would otherwise become grade.  Each step below
+    changes nothing on a track without them (the bundled Omaha road builds byte for byte as
+    before these steps existed):
+
+    1. Points with a non-finite or out-of-range latitude/longitude/altitude are dropped.
+    2. Corrupt coordinates are dropped: a fix farther than :data:`POSITION_SPIKE_STEPS`
+       typical steps (the median distance between consecutive fixes) from both its
+       neighbours, while these are closer to each other than that, is a jump out and back
+       that no car makes.
+    3. Points closer than 0.5 m (haversine) to the last kept point are dropped (repeated
+       fixes add no distance).
+    4. Standstills: a run of kept points within ``standstill_m`` of its first one (the cloud
+       of positions a standing car reports) whose altitudes spread more than the road could
+       rise across it (``0.3 * its width + ALTITUDE_TOLERANCE_M``) is the altitude drifting
+       while the car stands.  It becomes one point, its first, whose altitude is the median
+       of all its points: the drift is neither put on the few metres of jitter nor weighted
+       by the time spent standing.  Within the tolerance, points are left as they are.
+       ``standstill_m=0`` still merges one fix's disagreeing repeats.
+    5. The horizontal distance ``h`` is the cumulated haversine distance (mean Earth radius
+       6371008.8 m) between consecutive remaining points.
+    6. Altitude readings: the altitude of each remaining point; or, with a *held* altitude,
+       each run of points repeating one value is one reading, located where the value
+       appears.  A receiver that holds its altitude between rare fixes (or quantizes it to
+       whole metres) repeats one value over hundreds of metres and then jumps: following the
+       staircase puts the whole jump on the last few metres, while the readings where the
+       value changes, joined linearly, do not.  ``held_altitude=None`` detects it: at least
+       :data:`HELD_REPEAT_SHARE` of the steps between kept points repeat the altitude.
+    7. Altitude outliers: the largest set of readings that a road can join is kept, the
+       others are rejected and counted.  Two consecutive kept readings must be within
+       ``|dz| <= 0.3 * dh + ALTITUDE_TOLERANCE_M`` (0.3: the grade clip of
+       :meth:`GradeMap.from_altitude`), ``dh`` from the last point of the first (a held
+       value is taken as valid over its run) to the first point of the second.  Nothing is
+       tuned to a receiver: the -111 m "no fix" altitude of some, or a reading tens of
+       metres off its neighbours, cannot be joined to them by any road.  (A receiver that
+       held its altitude over many fixes metres apart and then jumped farther than a road
+       climbs in one step would lose every other held value, counted as outliers.)
+    8. The readings are smoothed over ``h`` as in :meth:`GradeMap.from_altitude`, and the
+       along-road distance is ``s = cumsum(sqrt(dh**2 + dz**2))`` with ``dz`` taken from the
+       *smoothed* altitude, so that GPS altitude noise does not inflate ``s``.
+    9. :meth:`GradeMap.from_altitude` is applied to the readings over ``s`` (one smoothing
+       of the final profile; step 8's smoothing only serves to measure ``s``).
+
+    Timestamps are not used (a grade map needs none).  ``s = 0`` is the first kept point;
+    the map starts at the first kept reading.  Raises :class:`InputError` when fewer than 2
+    points, or 2 places with a consistent altitude, remain.
+    """
+    lat, lon, alt = _float_arrays(("lat_deg", lat_deg), ("lon_deg", lon_deg), ("alt", altitude_m))
+    if not len(lat) == len(lon) == len(alt):
+        raise InputError(
+            f"from_track: lat, lon and altitude differ in length ({len(lat)}, {len(lon)}, "
+            f"{len(alt)})"
+        )
+    if not (math.isfinite(standstill_m) and standstill_m >= 0.0):
+        raise InputError(f"standstill_m must be a number >= 0, got {standstill_m!r}")
+    n_points = len(lat)
+    with np.errstate(invalid="ignore"):
+        ok = (
+            np.isfinite(lat)
+            & np.isfinite(lon)
+            & np.isfinite(alt)
+            & (np.abs(lat) <= 90.0)
+            & (np.abs(lon) <= 180.0)
+        )
+    lat, lon, alt = lat[ok], lon[ok], alt[ok]
+    if len(lat) < 2:
+        raise InputError(
+            f"from_track: needs at least 2 points with latitude, longitude and altitude, "
+            f"got {len(lat)}"
+        )
+    spike = _position_spikes(lat, lon)
+    lat, lon, alt = lat[~spike], lon[~spike], alt[~spike]
+    keep = _keep_moving(np.radians(lat), np.radians(lon), MIN_POINT_SPACING_M)
+    if np.count_nonzero(keep) < 2:
+        raise InputError(
+            f"from_track: all points lie within {MIN_POINT_SPACING_M} m of the first one"
+        )
+    point = np.cumsum(keep) - 1  # the kept point of each point
+    held = _is_held(point, alt) if held_altitude is None else bool(held_altitude)
+    lat_k, lon_k = lat[keep], lon[keep]
+    place = _places(lat_k, lon_k, point, alt, standstill_m)
+    merged = place.merged[place.of_point[point]]  # per point: in a merged standstill
+    value = np.where(merged, place.median[place.of_point[point]], alt)
+    # the points the distance runs through: a merged standstill is its first point
+    used = ~place.merged[place.of_point] | (np.diff(place.of_point, prepend=-1) > 0)
+    used_of = (np.cumsum(used) - 1)[point]  # per point: its used point
+    lat_u, lon_u = lat_k[used], lon_k[used]
+    dh = haversine_m(lat_u[:-1], lon_u[:-1], lat_u[1:], lon_u[1:])
+    h = np.concatenate(([0.0], np.cumsum(dh)))
+    # readings: runs of points, one per used point, or with a held altitude one per value
+    new_run = np.diff(value if held else used_of, prepend=np.nan) != 0
+    first = np.flatnonzero(new_run)
+    last = np.append(first[1:], len(value)) - 1
+    consistent = _consistent_readings(h[used_of[first]], h[used_of[last]], value[first])
+    report = TrackReport(
+        points=n_points,
+        invalid_points=int(n_points - np.count_nonzero(ok)),
+        position_outliers=int(np.count_nonzero(spike)),
+        kept_points=len(h),
+        standstills=int(np.count_nonzero(place.merged)),
+        held_altitude=held,
+        altitude_readings=len(first),
+        altitude_outliers=int(np.count_nonzero(~consistent)),
+    )
+    at = first[consistent]
+    if held:  # a held value lasts to the track's end
+        at = np.append(at, last[consistent][-1])
+    read_at, z_r = used_of[at], value[at]
+    if len(np.unique(read_at)) < 2:
+        raise InputError(
+            "from_track: fewer than 2 places keep a consistent altitude "
+            f"(|grade| <= {MAX_ABS_GRADE} within {ALTITUDE_TOLERANCE_M} m)"
+        )
+    h_p, z_p = _finite_profile(h[read_at], z_r, "from_track")
+    grid, z_grid = _smooth_profile(h_p, z_p, spacing_m, smoothing_m)
+    z_smooth = np.interp(h, grid, z_grid)
+    s = np.concatenate(([0.0], np.cumsum(np.hypot(dh, np.diff(z_smooth)))))
+    gm = GradeMap.from_altitude(s[read_at], z_r, spacing_m=spacing_m, smoothing_m=smoothing_m)
+    return gm, report
+
+
 def build_map(path: PathLike, *, spacing_m: float = 5.0, smoothing_m: float = 50.0) -> GradeMap:
-    """Build a grade map from a file.
+    """Build a grade map from a file: :func:`build_map_report` without the report."""
+    return build_map_report(path, spacing_m=spacing_m, smoothing_m=smoothing_m)[0]
+
+
+def build_map_report(
+    path: PathLike,
+    *,
+    spacing_m: float = 5.0,
+    smoothing_m: float = 50.0,
+    standstill_m: float = STANDSTILL_RADIUS_M,
+    held_altitude: bool | None = None,
+) -> tuple[GradeMap, TrackReport]:
+    """Build a grade map from a file, with what was dropped or rejected.
 
     - GPX, or CSV with latitude/longitude/altitude columns: :func:`load_track` then
-      :meth:`GradeMap.from_track`.
+      :func:`map_from_track`.
     - CSV with ``s_m`` and ``altitude_m`` (along-road profile): when it also has a ``grade``
       column it is a finished map and is loaded as is (:meth:`GradeMap.load_csv`, no second
       smoothing); otherwise :meth:`GradeMap.from_altitude` with ``spacing_m``/``smoothing_m``.
+      A profile is taken as it is: its report counts its rows and nothing dropped.
     """
     p = Path(path)
     if not _is_gpx(p):
         table = _read_csv(p)
         if table.has("s_m") and table.has("altitude_m"):
+            as_is = TrackReport(
+                len(table.rows), 0, 0, len(table.rows), 0, False, len(table.rows), 0
+            )
             if table.has("grade"):
-                return GradeMap.load_csv(p)
+                return GradeMap.load_csv(p), as_is
             s = table.column("s_m", allow_blank=False)
             z = table.column("altitude_m", allow_blank=False)
             try:
-                return GradeMap.from_altitude(s, z, spacing_m=spacing_m, smoothing_m=smoothing_m)
+                gm = GradeMap.from_altitude(s, z, spacing_m=spacing_m, smoothing_m=smoothing_m)
             except InputError as exc:
                 raise InputError(f"{path}: {exc}") from None
+            return gm, as_is
     lat, lon, alt = load_track(p)
     try:
-        return GradeMap.from_track(lat, lon, alt, spacing_m=spacing_m, smoothing_m=smoothing_m)
+        return map_from_track(
+            lat,
+            lon,
+            alt,
+            spacing_m=spacing_m,
+            smoothing_m=smoothing_m,
+            standstill_m=standstill_m,
+            held_altitude=held_altitude,
+        )
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
 
@@ -483,6 +650,121 @@ def _smooth_profile(
     if window >= 3:
         z_grid = savgol_filter(z_grid, window, 2, mode="interp")
     return grid, np.asarray(z_grid, dtype=np.float64)
+
+
+def _position_spikes(lat: FloatArray, lon: FloatArray) -> npt.NDArray[np.bool_]:
+    """Mask of the points of corrupt fixes: a fix (a run of points at one position) farther
+    than ``POSITION_SPIKE_STEPS`` typical steps from both its neighbours while these are
+    closer to each other than that (a jump out and back), the typical step being the median
+    distance between consecutive fixes.  A GPS dropout (a jump that does not come back) and a
+    U-turn (a jump back of an ordinary step) are not spikes."""
+    new_fix = np.concatenate(([True], (np.diff(lat) != 0.0) | (np.diff(lon) != 0.0)))
+    la, lo = lat[new_fix], lon[new_fix]
+    if len(la) < 3:
+        return np.zeros(len(lat), dtype=bool)
+    step = haversine_m(la[:-1], lo[:-1], la[1:], lo[1:])
+    across = haversine_m(la[:-2], lo[:-2], la[2:], lo[2:])
+    limit = POSITION_SPIKE_STEPS * np.maximum(across, np.median(step))
+    spike = np.concatenate(([False], np.minimum(step[:-1], step[1:]) > limit, [False]))
+    return spike[np.cumsum(new_fix) - 1]
+
+
+def _is_held(point: npt.NDArray[np.intp], alt: FloatArray) -> bool:
+    """True when at least ``HELD_REPEAT_SHARE`` of the steps from one kept point to the next
+    repeat the altitude (``point``: the kept point of each point)."""
+    moving = np.diff(point) > 0
+    if not np.any(moving):
+        return False
+    return bool(np.mean(alt[1:][moving] == alt[:-1][moving]) >= HELD_REPEAT_SHARE)
+
+
+class _Places(NamedTuple):
+    """Runs of kept points taken as one place (``of_point``: the place of each kept point),
+    which of them merge their altitude readings, and the median altitude of each."""
+
+    of_point: npt.NDArray[np.intp]
+    merged: npt.NDArray[np.bool_]
+    median: FloatArray
+
+
+def _places(
+    lat_k: FloatArray,
+    lon_k: FloatArray,
+    point: npt.NDArray[np.intp],
+    alt: FloatArray,
+    radius_m: float,
+) -> _Places:
+    """Places: runs of kept points within ``radius_m`` of the run's first one (a standing
+    car's cloud of positions; ``lat_k``/``lon_k``: the kept points).  A place merges when the
+    altitudes of its points (``point``: the kept point of each point) spread more than a road
+    could rise across it, ``MAX_ABS_GRADE * 2 * reach + ALTITUDE_TOLERANCE_M`` with ``reach``
+    the farthest point from the first (the distance summed over the jitter would count the
+    cloud as road).  The median is over all its points, so the time spent standing does not
+    matter."""
+    of_point = np.cumsum(_keep_moving(np.radians(lat_k), np.radians(lon_k), radius_m)) - 1
+    first_k = np.flatnonzero(np.diff(of_point, prepend=-1))
+    anchor = first_k[of_point]
+    reach = np.maximum.reduceat(haversine_m(lat_k[anchor], lon_k[anchor], lat_k, lon_k), first_k)
+    of_row = of_point[point]
+    starts = np.flatnonzero(np.diff(of_row, prepend=-1))
+    spread = np.maximum.reduceat(alt, starts) - np.minimum.reduceat(alt, starts)
+    merged = spread > MAX_ABS_GRADE * 2.0 * reach + ALTITUDE_TOLERANCE_M
+    ends = np.append(starts[1:], len(alt))
+    median = np.full(len(starts), np.nan)
+    for i in np.flatnonzero(merged):
+        median[i] = np.median(alt[starts[i] : ends[i]])
+    return _Places(of_point, merged, median)
+
+
+def _consistent_readings(
+    h_first: FloatArray, h_last: FloatArray, z: FloatArray
+) -> npt.NDArray[np.bool_]:
+    """Mask of the largest set of altitude readings that a road can join.
+
+    Reading ``k`` is the altitude ``z[k]`` over the distances ``h_first[k]..h_last[k]`` (one
+    point, or a run of points repeating a held value), in track order.  A kept reading and
+    the next kept one must satisfy ``|dz| <= MAX_ABS_GRADE * dh + ALTITUDE_TOLERANCE_M``, the
+    distance ``dh`` running from the end of the first to the start of the second.  Among sets
+    of the largest size, the one with the least total climb and descent ``sum |dz|`` (the
+    flattest road the readings allow: a -111 m reading between readings of 70 and 134 m loses
+    to either of them).
+
+    Dynamic programming over the readings (the best set up to each reading, that reading
+    kept), sequential by nature.  A reading may follow one up to ``_MAX_OUTLIER_RUN``
+    readings back; when none is consistent, following its predecessor inconsistently costs as
+    much as rejecting ``_MAX_OUTLIER_RUN`` readings, so that a real offset (two recordings
+    joined) is kept rather than losing one side of it.  A track whose consecutive readings
+    are all consistent is kept whole without the search.
+    """
+    n = len(z)
+    gap = h_first[1:] - h_last[:-1]
+    if bool(np.all(np.abs(np.diff(z)) <= MAX_ABS_GRADE * gap + ALTITUDE_TOLERANCE_M)):
+        return np.ones(n, dtype=bool)
+    rejected = np.empty(n)  # fewest rejections among readings 0..j with reading j kept
+    climb = np.empty(n)  # and the least sum |dz| of such a set
+    prev = np.full(n, -1)
+    for j in range(n):
+        lo = max(0, j - _MAX_OUTLIER_RUN)
+        dz = np.abs(z[j] - z[lo:j])
+        ok = dz <= MAX_ABS_GRADE * (h_first[j] - h_last[lo:j]) + ALTITUDE_TOLERANCE_M
+        rej = np.where(ok, rejected[lo:j] + (j - 1 - np.arange(lo, j)), np.inf)
+        best = (float(j), 0.0, -1)  # all readings before j rejected
+        if rej.size and rej.min() <= best[0]:
+            cl = np.where(rej == rej.min(), climb[lo:j] + dz, np.inf)
+            i = int(np.argmin(cl))
+            best = min(best, (float(rej[i]), float(cl[i]), lo + i))
+        if j > 0:
+            jump = (rejected[j - 1] + _MAX_OUTLIER_RUN, climb[j - 1] + abs(z[j] - z[j - 1]))
+            best = min(best, (*jump, j - 1))
+        rejected[j], climb[j], prev[j] = best
+    keep = np.zeros(n, dtype=bool)
+    total = rejected + np.arange(n - 1, -1, -1)  # the readings after j rejected
+    ends = np.flatnonzero(total == total.min())
+    j = int(ends[np.argmin(climb[ends])])
+    while j >= 0:
+        keep[j] = True
+        j = int(prev[j])
+    return keep
 
 
 def _keep_moving(lat_rad: FloatArray, lon_rad: FloatArray, min_m: float) -> npt.NDArray[np.bool_]:
