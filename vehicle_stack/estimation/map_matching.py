@@ -9,9 +9,10 @@ position fix. Means are removed from both profiles, so an accelerometer bias doe
 move the fix, and by default (``detrend``) so are their linear trends over the window:
 the error of a map from elevation data is smooth over a kilometre and more, so over one
 window it is mostly an offset and a tilt of the grade, as a linearly drifting
-accelerometer bias (the paper's b t) is. On the bundled hilly drive this takes the
-position RMSE from 5.3 to 2.9 m. On an exact map (the paper's simulation) the tilt is
-real road, the long hills' shape: there ``detrend = false`` (RMSE 0.35 against 0.67 m).
+accelerometer bias (the paper's b t) is (on 20 seeds of the hilly drive, with the
+fix-error state of the odometry filter: mean RMSE 3.6 m, against 4.8 m without the
+trend removed). On an exact map (the paper's simulation) the tilt is real road, the
+long hills' shape: there ``detrend = false`` (RMSE 0.33 against 0.82 m).
 Its variance comes from the least-squares fit (residual variance over the profile's
 slope energy), inflated by n / n_eff for the residuals' own correlation along the road
 (a map error is smooth over hundreds of metres: 200 residuals may be worth a handful of
