@@ -239,6 +239,34 @@ def test_altitude_outliers_are_rejected_and_counted() -> None:
     assert m.altitude_m.min() > 199.0
 
 
+@pytest.mark.parametrize("run", [99, 101, 150, 300])
+def test_long_no_fix_run_that_comes_back_is_rejected(run: int) -> None:
+    """100 s and more of "no fix" -111 m at 1 Hz (10 m steps, not held) on a 2 % climb: the
+    readings after the run return to the level before it, so the run is rejected whatever
+    its length.  The builder as shipped looked back 100 readings only: from 101 on it kept
+    the run (as two jumps: 0 outliers, min altitude -112.7 m, grade at the 0.3 clip)."""
+    lat, lon, alt = north_line(n=1001, slope=0.02)
+    alt[200 : 200 + run] = -111.0
+    m, report = map_from_track(lat, lon, alt)
+    assert not report.held_altitude
+    assert report.altitude_outliers == run
+    assert m.altitude_m.min() > 199.0
+    np.testing.assert_allclose(m.grade, math.sin(math.atan(0.02)), atol=1e-6)
+
+
+@pytest.mark.parametrize(("first_level", "outliers"), [(500, 0), (950, 50)])
+def test_an_offset_keeps_both_sides_unless_one_is_short(first_level: int, outliers: int) -> None:
+    """Two recordings joined 400 m apart in level (too far for a 0.3 ramp over the 100
+    readings an offset costs): the offset is kept with both sides; a side of 50 readings is
+    rejected instead."""
+    lat, lon, alt = north_line(n=1000, slope=0.02)
+    alt[first_level:] += 400.0
+    m, report = map_from_track(lat, lon, alt)
+    assert report.altitude_outliers == outliers
+    assert m.altitude_m.min() < 201.0
+    assert (m.altitude_m.max() > 500.0) == (outliers == 0)
+
+
 def test_outliers_at_the_start_and_a_track_with_no_consistent_altitude() -> None:
     lat, lon, alt = north_line(slope=0.02)
     alt[:2] = 90.0  # the receiver's first altitudes, before it converged
@@ -339,6 +367,63 @@ def test_corrupt_coordinate_is_dropped_and_counted() -> None:
     m, report = map_from_track(lat[gap], lon[gap], alt[gap])
     assert report.position_outliers == 0
     assert m.length_m == pytest.approx(GradeMap.from_track(lat, lon, alt).length_m)
+
+
+@pytest.mark.parametrize(
+    ("where", "outliers"),
+    [
+        ("first", 1),  # a receiver's first fix at 0,0
+        ("first two", 2),  # at 0,0 then at 7 N 0 E
+        ("last", 1),
+        ("middle run", 6),  # latitude 0 on two fixes, three points each, longitude moving
+    ],
+)
+def test_corrupt_fixes_at_the_ends_and_in_runs_are_dropped(where: str, outliers: int) -> None:
+    """The builder as shipped only caught one corrupt fix in the middle: it built maps of
+    5,054 km (first fix), 5,061 km (first two), 5,057 km (last) and 10,013 km (a run of
+    two) of this 3 km line.  Each jump is thousands of km where a car covers 10 m a fix."""
+    lat, lon, alt = north_line(n=301)
+    keep = np.ones(lat.size, dtype=bool)
+    if where == "first":
+        lat[0] = lon[0] = 0.0
+        keep[0] = False
+    elif where == "first two":
+        lat[:2], lon[:2] = [0.0, 7.0], [0.0, 0.0]
+        keep[:2] = False
+    elif where == "last":
+        lat[-1] = lon[-1] = 0.0
+        keep[-1] = False
+    else:
+        lat[100:106] = 0.0
+        lon[100:106] = 7.0 + np.repeat([0.0, 1e-3], 3)
+        keep[100:106] = False
+    m, report = map_from_track(lat, lon, alt)
+    assert report.position_outliers == outliers
+    ref = GradeMap.from_track(*north_line(n=301))
+    clean = GradeMap.from_track(*(a[keep] for a in north_line(n=301)))
+    assert m.length_m == pytest.approx(clean.length_m)
+    assert m.length_m == pytest.approx(ref.length_m, abs=25.0)
+
+
+def test_real_twizy_corrupt_runs_and_first_fixes_are_dropped() -> None:
+    """T1_06_30_2021_2 with its latitude 0 held over 19 rows (two fixes, the longitude
+    moving), or its first 3 rows at 0,0: the builder as shipped built maps of 7,605,605 m
+    and 3,890,155 m; now the drive's own 46.5 km, every corrupt row counted."""
+    path = needs_shared("roads", "rsk-twizy", "T1_06_30_2021_2.csv")
+    lat, lon, alt = load_track(path)
+    ref, ref_report = map_from_track(lat, lon, alt)
+    assert ref_report.position_outliers == 4  # rows 3206..3209 at latitude 0
+    run = lat.copy()
+    run[3204:3223] = 0.0
+    assert np.unique(lon[3204:3223]).size == 2
+    m, report = map_from_track(run, lon, alt)
+    assert report.position_outliers == 19
+    assert m.length_m == pytest.approx(ref.length_m, abs=50.0)
+    start_lat, start_lon = lat.copy(), lon.copy()
+    start_lat[:3] = start_lon[:3] = 0.0
+    m, report = map_from_track(start_lat, start_lon, alt)
+    assert report.position_outliers == 3 + 4
+    assert m.length_m == pytest.approx(ref.length_m, abs=50.0)
 
 
 def test_map_build_json_reports_what_was_dropped(tmp_path: Path, capsys) -> None:

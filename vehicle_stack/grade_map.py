@@ -45,12 +45,12 @@ ALTITUDE_TOLERANCE_M = 5.0
 STANDSTILL_RADIUS_M = 5.0
 #: A held altitude is assumed when at least this share of the moving steps repeat the altitude.
 HELD_REPEAT_SHARE = 0.5
-#: A fix farther than this many typical steps from both its neighbours, which are close to each
-#: other, is a corrupt coordinate (a jump out and back).
+#: A jump between fixes longer than this many times the distance a car covers meanwhile (the
+#: typical step per fix) is not driven: corrupt coordinates, see :func:`map_from_track`.
 POSITION_SPIKE_STEPS = 100.0
-#: The outlier search looks back this many readings: longer runs of inconsistent readings are
-#: kept (and a jump is accepted) rather than rejected.
-_MAX_OUTLIER_RUN = 100
+#: Following a break in the altitude as an offset (two recordings joined at different levels)
+#: costs as much as rejecting this many readings, see :func:`map_from_track`.
+_OFFSET_COST = 100
 
 _MAP_COLUMNS = ("s_m", "altitude_m", "grade")
 _LAT_NAMES = ("lat", "latitude", "lat_deg")
@@ -363,7 +363,8 @@ class TrackReport:
     - ``points``: points given;
     - ``invalid_points``: dropped for a missing (non-finite) or out-of-range latitude,
       longitude or altitude;
-    - ``position_outliers``: dropped as corrupt coordinates (a jump out and back);
+    - ``position_outliers``: dropped as corrupt coordinates (fixes isolated by jumps no car
+      makes: out and back, or at the start or the end of the track);
     - ``kept_points``: the points the distance runs through (the others repeat a fix or
       jitter at a standstill);
     - ``standstills``: places (a standstill's cloud of positions, or one repeated fix) whose
@@ -402,10 +403,14 @@ def map_from_track(
     before these steps existed):
 
     1. Points with a non-finite or out-of-range latitude/longitude/altitude are dropped.
-    2. Corrupt coordinates are dropped: a fix farther than :data:`POSITION_SPIKE_STEPS`
-       typical steps (the median distance between consecutive fixes) from both its
-       neighbours, while these are closer to each other than that, is a jump out and back
-       that no car makes.
+    2. Corrupt coordinates are dropped: with ``d`` the typical step (the median distance
+       between consecutive fixes), a jump longer than :data:`POSITION_SPIKE_STEPS` times
+       the ``m * d`` a car covers while ``m`` fixes go by is not driven.  A run of ``m``
+       fixes that jumps out and comes back (the fixes before and after it close to each
+       other), or a prefix or suffix of ``m`` fixes (fewer than the rest) cut off by such a
+       jump, is corrupt (a latitude at 0 for a few fixes, a first fix at 0,0).  A GPS
+       dropout (a long jump that does not come back) is kept.  See
+       :func:`_position_spikes`.
     3. Points closer than 0.5 m (haversine) to the last kept point are dropped (repeated
        fixes add no distance).
     4. Standstills: a run of kept points within ``standstill_m`` of its first one (the cloud
@@ -430,9 +435,18 @@ def map_from_track(
        :meth:`GradeMap.from_altitude`), ``dh`` from the last point of the first (a held
        value is taken as valid over its run) to the first point of the second.  Nothing is
        tuned to a receiver: the -111 m "no fix" altitude of some, or a reading tens of
-       metres off its neighbours, cannot be joined to them by any road.  (A receiver that
-       held its altitude over many fixes metres apart and then jumped farther than a road
-       climbs in one step would lose every other held value, counted as outliers.)
+       metres off its neighbours, cannot be joined to them by any road.  Readings repeating
+       one value are kept or rejected together.  A break no road joins may be kept as an
+       offset (two recordings joined at different levels) when rejecting either side would
+       cost more than ``_OFFSET_COST`` readings, but not when the readings after it return
+       to the level before an earlier break: a "no fix" run of any length that comes back
+       is rejected (see :func:`_consistent_readings`).  (A run whose readings vary is not
+       one unit: a road can ramp down to it and back at 0.3, and a long one is kept when
+       the ramps reject fewer readings; a run at the start or the end of the track does not
+       come back, and is kept as an offset, or by a ramp, when rejecting it costs more.)
+       (A receiver that held its altitude over many fixes metres apart and then jumped
+       farther than a road climbs in one step would lose every other held value, counted
+       as outliers.)
     8. The readings are smoothed over ``h`` as in :meth:`GradeMap.from_altitude`, and the
        along-road distance is ``s = cumsum(sqrt(dh**2 + dz**2))`` with ``dz`` taken from the
        *smoothed* altitude, so that GPS altitude noise does not inflate ``s``.
@@ -653,20 +667,63 @@ def _smooth_profile(
 
 
 def _position_spikes(lat: FloatArray, lon: FloatArray) -> npt.NDArray[np.bool_]:
-    """Mask of the points of corrupt fixes: a fix (a run of points at one position) farther
-    than ``POSITION_SPIKE_STEPS`` typical steps from both its neighbours while these are
-    closer to each other than that (a jump out and back), the typical step being the median
-    distance between consecutive fixes.  A GPS dropout (a jump that does not come back) and a
-    U-turn (a jump back of an ordinary step) are not spikes."""
+    """Mask of the points of corrupt fixes (a fix: a run of points at one position).
+
+    The typical step ``d`` is the median distance between consecutive fixes and ``K`` is
+    :data:`POSITION_SPIKE_STEPS`.  While ``m`` fixes go by a car covers about ``m * d``, so
+    a step longer than ``K`` times that is a jump no car makes; the fixes it isolates are
+    corrupt:
+
+    - a run out and back: the ``m`` fixes from a jump to the first later jump that lands
+      close to the fix before the first one, when both jumps are longer than
+      ``K * max(across, m * d)``, ``across`` the distance between the fix before the run
+      and the fix after it (a receiver's latitude at 0 for one or more fixes while its
+      longitude keeps moving);
+    - a prefix (suffix): the ``m`` fixes before (after) a jump longer than ``K * m * d``,
+      when they are fewer than the rest of the track (a receiver's first fix at 0,0).
+
+    The candidates are taken clearest first (the largest ratio of the shorter jump to its
+    bound), each only when no fix on either side of its jumps is corrupt yet: a jump
+    explained by a corrupt fix does not make the track beside it a run.  A GPS dropout in
+    the middle (a jump that does not come back, the track continuing from the far side) and
+    a U-turn (a jump back of an ordinary step) are kept.  (A dropout right after the first
+    or before the last ``m`` fixes, longer than ``K * m * d``, or a dead end driven into and
+    out of without a fix on either way, cannot be told from corrupt fixes: those fixes are
+    dropped.)"""
     new_fix = np.concatenate(([True], (np.diff(lat) != 0.0) | (np.diff(lon) != 0.0)))
     la, lo = lat[new_fix], lon[new_fix]
-    if len(la) < 3:
+    n = len(la)
+    if n < 3:
         return np.zeros(len(lat), dtype=bool)
     step = haversine_m(la[:-1], lo[:-1], la[1:], lo[1:])
-    across = haversine_m(la[:-2], lo[:-2], la[2:], lo[2:])
-    limit = POSITION_SPIKE_STEPS * np.maximum(across, np.median(step))
-    spike = np.concatenate(([False], np.minimum(step[:-1], step[1:]) > limit, [False]))
-    return spike[np.cumsum(new_fix) - 1]
+    d = float(np.median(step))
+    limit = POSITION_SPIKE_STEPS * d
+    jump = np.flatnonzero(step > limit)  # step i: from fix i to fix i + 1
+    runs: list[tuple[float, int, int]] = []  # (-clearness, first fix, last fix)
+    for k, i in enumerate(jump.tolist()):
+        if step[i] > limit * (i + 1) and 2 * (i + 1) < n:
+            runs.append((-step[i] / (limit * (i + 1)), 0, i))  # a prefix
+        if step[i] > limit * (n - 1 - i) and 2 * (n - 1 - i) < n:
+            runs.append((-step[i] / (limit * (n - 1 - i)), i + 1, n - 1))  # a suffix
+        stop = int(np.searchsorted(jump, i + step[i] / limit))  # (j - i) * K * d < the jump
+        for lo_k, hi_k in ((k + 1, min(k + 9, stop)), (k + 9, stop)):  # the near ones first
+            later = jump[lo_k:hi_k]
+            if later.size == 0:
+                continue
+            across = haversine_m(la[i], lo[i], la[later + 1], lo[later + 1])
+            clear = np.minimum(step[i], step[later]) / (
+                POSITION_SPIKE_STEPS * np.maximum(across, (later - i) * d)
+            )
+            if np.any(clear > 1.0):
+                c = int(np.argmax(clear > 1.0))
+                runs.append((-float(clear[c]), i + 1, int(later[c])))
+                break
+    corrupt = np.zeros(n, dtype=bool)
+    for _, a, b in sorted(runs):  # a jump already explained by a corrupt fix explains no more
+        if (a > 0 and np.any(corrupt[a - 1 : a + 1])) or (b < n - 1 and np.any(corrupt[b : b + 2])):
+            continue
+        corrupt[a : b + 1] = True
+    return corrupt[np.cumsum(new_fix) - 1]
 
 
 def _is_held(point: npt.NDArray[np.intp], alt: FloatArray) -> bool:
@@ -722,48 +779,90 @@ def _consistent_readings(
     """Mask of the largest set of altitude readings that a road can join.
 
     Reading ``k`` is the altitude ``z[k]`` over the distances ``h_first[k]..h_last[k]`` (one
-    point, or a run of points repeating a held value), in track order.  A kept reading and
-    the next kept one must satisfy ``|dz| <= MAX_ABS_GRADE * dh + ALTITUDE_TOLERANCE_M``, the
-    distance ``dh`` running from the end of the first to the start of the second.  Among sets
-    of the largest size, the one with the least total climb and descent ``sum |dz|`` (the
-    flattest road the readings allow: a -111 m reading between readings of 70 and 134 m loses
-    to either of them).
+    point, or a run of points repeating a held value), in track order.  Consecutive readings
+    repeating one value are one *unit*, kept or rejected whole (a receiver repeating a value,
+    as the -111 m of a long "no fix", says one thing however often).  Two consecutive kept
+    units must be *consistent*, ``|dz| <= MAX_ABS_GRADE * dh + ALTITUDE_TOLERANCE_M`` with
+    ``dh`` from the end of the first to the start of the second; consecutive units that are
+    not are a *break*.  Across a break a unit may instead follow its predecessor as an
+    *offset* (two recordings joined at different levels), which costs as much as rejecting
+    ``_OFFSET_COST`` readings: an offset is kept rather than losing a side of it that has
+    more readings (the shorter side is rejected).  Among the sets rejecting the fewest
+    readings, the one with the least total climb and descent ``sum |dz|`` (the flattest road
+    the readings allow: a -111 m reading between readings of 70 and 134 m loses to either).
 
-    Dynamic programming over the readings (the best set up to each reading, that reading
-    kept), sequential by nature.  A reading may follow one up to ``_MAX_OUTLIER_RUN``
-    readings back; when none is consistent, following its predecessor inconsistently costs as
-    much as rejecting ``_MAX_OUTLIER_RUN`` readings, so that a real offset (two recordings
-    joined) is kept rather than losing one side of it.  A track whose consecutive readings
-    are all consistent is kept whole without the search.
+    A level that comes back is not an offset.  After a break, a unit may also follow the
+    unit before the latest earlier break that it is consistent with, rejecting the run
+    between whatever its length (the last good reading before a dropout); when it
+    *returns* to that unit (nearer to its altitude than to its own predecessor's, and than
+    the far side of that earlier break is), it cannot follow its predecessor as an offset:
+    a dropout out and back is rejected, not kept between two offsets.
+
+    Dynamic programming over the units (the best set up to each unit, that unit kept),
+    sequential by nature.  Besides the unit before an earlier break, a unit may follow the
+    units ending up to ``_OFFSET_COST`` readings before it (rejecting more costs more than an
+    offset).  The walk back over the earlier breaks stops at the first consistent unit, or
+    when no unit that far back can reject as few readings as the best link found.  A track
+    whose consecutive readings are all consistent is kept whole without the search.
     """
     n = len(z)
     gap = h_first[1:] - h_last[:-1]
     if bool(np.all(np.abs(np.diff(z)) <= MAX_ABS_GRADE * gap + ALTITUDE_TOLERANCE_M)):
         return np.ones(n, dtype=bool)
-    rejected = np.empty(n)  # fewest rejections among readings 0..j with reading j kept
-    climb = np.empty(n)  # and the least sum |dz| of such a set
-    prev = np.full(n, -1)
-    for j in range(n):
-        lo = max(0, j - _MAX_OUTLIER_RUN)
-        dz = np.abs(z[j] - z[lo:j])
-        ok = dz <= MAX_ABS_GRADE * (h_first[j] - h_last[lo:j]) + ALTITUDE_TOLERANCE_M
-        rej = np.where(ok, rejected[lo:j] + (j - 1 - np.arange(lo, j)), np.inf)
-        best = (float(j), 0.0, -1)  # all readings before j rejected
-        if rej.size and rej.min() <= best[0]:
-            cl = np.where(rej == rej.min(), climb[lo:j] + dz, np.inf)
-            i = int(np.argmin(cl))
-            best = min(best, (float(rej[i]), float(cl[i]), lo + i))
-        if j > 0:
-            jump = (rejected[j - 1] + _MAX_OUTLIER_RUN, climb[j - 1] + abs(z[j] - z[j - 1]))
-            best = min(best, (*jump, j - 1))
-        rejected[j], climb[j], prev[j] = best
-    keep = np.zeros(n, dtype=bool)
-    total = rejected + np.arange(n - 1, -1, -1)  # the readings after j rejected
+    first = np.flatnonzero(np.diff(z, prepend=np.nan) != 0.0)  # the first reading of a unit
+    last = np.append(first[1:], n) - 1
+    m = len(first)
+    zu, h_in, h_out = z[first], h_first[first], h_last[last]
+    brk = np.abs(np.diff(zu)) > MAX_ABS_GRADE * (h_in[1:] - h_out[:-1]) + ALTITUDE_TOLERANCE_M
+    brk_l = [False, *brk.tolist()]  # a break before unit s
+    first_l, last_l = first.tolist(), last.tolist()
+    z_l, h_in_l, h_out_l = zu.tolist(), h_in.tolist(), h_out.tolist()
+    before_brk: list[int] = []  # the units followed by a break, up to s - 2
+    rejected = np.empty(m)  # fewest rejections among readings 0..last[s], unit s kept
+    climb = np.empty(m)  # and the least sum |dz| of such a set
+    prev = np.full(m, -1)
+    floor = [0.0] * m  # min of rejected[u] - last[u] over the units u <= s
+    lo = 0
+    for s in range(m):
+        fs = first_l[s]
+        best = (float(fs), 0.0, -1)  # all readings before s rejected
+        while last_l[lo] < fs - 1 - _OFFSET_COST:
+            lo += 1
+        if lo < s:
+            dz = np.abs(z_l[s] - zu[lo:s])
+            ok = dz <= MAX_ABS_GRADE * (h_in_l[s] - h_out[lo:s]) + ALTITUDE_TOLERANCE_M
+            rej = np.where(ok, rejected[lo:s] + (fs - 1 - last[lo:s]), np.inf)
+            r_min = float(rej.min())
+            if r_min <= best[0]:
+                cl = np.where(rej == r_min, climb[lo:s] + dz, np.inf)
+                i = int(np.argmin(cl))
+                best = min(best, (r_min, float(cl[i]), lo + i))
+        if brk_l[s]:
+            returns = False
+            for a in reversed(before_brk):  # the breaks before s - 1, latest first
+                if floor[a] + fs - 1 > best[0]:
+                    break  # no unit up to a can be followed rejecting as few readings
+                dz_a = abs(z_l[s] - z_l[a])
+                if dz_a <= MAX_ABS_GRADE * (h_in_l[s] - h_out_l[a]) + ALTITUDE_TOLERANCE_M:
+                    link = (float(rejected[a]) + fs - 1 - last_l[a], float(climb[a]) + dz_a, a)
+                    best = min(best, link)
+                    near = min(abs(z_l[s] - z_l[s - 1]), abs(z_l[a + 1] - z_l[a]))
+                    returns = dz_a < near
+                    break
+            if not returns:
+                dz_p = abs(z_l[s] - z_l[s - 1])
+                offset = (float(rejected[s - 1]) + _OFFSET_COST, float(climb[s - 1]) + dz_p, s - 1)
+                best = min(best, offset)
+            before_brk.append(s - 1)
+        rejected[s], climb[s], prev[s] = best
+        floor[s] = min(floor[s - 1], best[0] - last_l[s]) if s else best[0] - last_l[s]
+    total = rejected + (n - 1 - last)  # the readings after s rejected
     ends = np.flatnonzero(total == total.min())
-    j = int(ends[np.argmin(climb[ends])])
-    while j >= 0:
-        keep[j] = True
-        j = int(prev[j])
+    s = int(ends[np.argmin(climb[ends])])
+    keep = np.zeros(n, dtype=bool)
+    while s >= 0:
+        keep[first[s] : last[s] + 1] = True
+        s = int(prev[s])
     return keep
 
 
