@@ -215,6 +215,14 @@ class GradeMapEKF:
             r += (self.noise.wheel_scale_std * v) ** 2
         return self._update(v_m - (1.0 + eps) * v, H, r, force)
 
+    def anchor(self, s_m: float, var: float) -> None:
+        """Position known from a fix (a global start's lock): s = s_m with variance var,
+        uncorrelated with the other states."""
+        self.x[IDX_S] = s_m
+        self.P[IDX_S, :] = 0.0
+        self.P[:, IDX_S] = 0.0
+        self.P[IDX_S, IDX_S] = var
+
     def update_position(self, shift_m: float, std_m: float, force: bool = False) -> Innovation:
         """A position fix: the true s is the estimate plus shift_m (std std_m)."""
         H = np.zeros(self.n)

@@ -259,15 +259,8 @@ class Estimator:
             return
         self.last_fix = fix
         # known only as well as the two matches were checked to agree
-        var = max(fix.std_m, tolerance) ** 2
-        if isinstance(filt, OdometryFilter):
-            filt.anchor(fix.shift_m, var)
-            self._last_fix_odo = odo
-        else:
-            filt.x[0] = fix.shift_m
-            filt.P[0, :] = 0.0
-            filt.P[:, 0] = 0.0
-            filt.P[0, 0] = var
+        filt.anchor(fix.shift_m, max(fix.std_m, tolerance) ** 2)
+        self._last_fix_odo = odo
         self.located = True
 
     def _theta_std(self, theta: float, sensor_std: float) -> float:
