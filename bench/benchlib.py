@@ -26,9 +26,9 @@ import zenoh
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
-from vehicle_stack.pipeline import Pipeline
 from vehicle_stack.planning.reference import References
-from vehicle_stack.replay import resolve_inputs
+from vehicle_stack.stack.pipeline import Pipeline
+from vehicle_stack.stack.replay import resolve_inputs
 from vehicle_stack.telemetry.schemas import key_expr
 from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint, zenoh_config
 

@@ -26,7 +26,7 @@ from vehicle_stack.can.bit_layout import decode_frame
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.dbc_loader import load_dbc
 from vehicle_stack.can.profile import load_profile
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
 
 
 def per_frame_s(fn: Callable[[], None], n: int, repeats: int) -> list[float]:

@@ -24,9 +24,9 @@ from vehicle_stack.can.batch_decode import decode_batch, frames_by_id
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.estimation.ekf import EkfNoise, GradeMapEKF
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.logs import read_log
-from vehicle_stack.vehicle import G
+from vehicle_stack.io.logs import read_log
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.model.vehicle import G
 
 DT = 0.02  # one wheel-speed period: two IMU samples are integrated as one predict
 ACCEL_STD = 0.05

@@ -28,8 +28,8 @@ import can
 from can.interfaces.virtual import VirtualBus
 
 from vehicle_stack.config import Config
-from vehicle_stack.live import run_loop
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
+from vehicle_stack.stack.live import run_loop
 
 RX_QUEUE = 512  # frames
 FULL_LOAD = 4000  # frames/s on a 500 kbit/s bus

@@ -26,7 +26,7 @@ from scipy.optimize import minimize
 
 from vehicle_stack.config import Config
 from vehicle_stack.control.mpc import KN, OSQP_SETTINGS, QpData, TrackingMpc
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
 
 Step = tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 

@@ -33,11 +33,11 @@ from vehicle_stack.can.dbc_loader import load_dbc
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.control.mpc import KN, OSQP_SETTINGS, TrackingMpc
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
+from vehicle_stack.model.vehicle import G
 from vehicle_stack.planning.reference import References
-from vehicle_stack.replay import ReplayInputs, resolve_inputs, run_replay
+from vehicle_stack.stack.replay import ReplayInputs, resolve_inputs, run_replay
 from vehicle_stack.telemetry.recorder import read_mcap
-from vehicle_stack.vehicle import G
 
 
 def stack(inputs: ReplayInputs, out: Path) -> dict[str, Any]:

@@ -26,12 +26,12 @@ from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.cli import main
 from vehicle_stack.config import Config
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.pipeline import Pipeline
+from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.planning.reference import References
 from vehicle_stack.planning.route import Route
 from vehicle_stack.sim.run import Truth, drive
 from vehicle_stack.sim.scenarios import Scenario, build_scenario
+from vehicle_stack.stack.pipeline import Pipeline
 
 REPO = Path(vehicle_stack.__file__).resolve().parent.parent
 DBC_PATH = REPO / "dbc" / "vehicle_stack.dbc"

@@ -11,8 +11,8 @@ from scipy.ndimage import gaussian_filter1d
 
 from vehicle_stack.config import EstimatorConfig
 from vehicle_stack.estimation.estimator import Estimator
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.vehicle import G
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.model.vehicle import G
 
 B0, B1 = 0.04, 3e-5  # m/s^2 and m/s^3: the accelerometer reads b(t) = B0 + B1 t too much
 

@@ -23,10 +23,10 @@ from vehicle_stack.can.profile import load_profile
 from vehicle_stack.cli import main
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
-from vehicle_stack.logs import write_log
-from vehicle_stack.pipeline import Pipeline
+from vehicle_stack.io.logs import write_log
+from vehicle_stack.io.tomlconf import from_dict
 from vehicle_stack.planning.reference import References
-from vehicle_stack.tomlconf import from_dict
+from vehicle_stack.stack.pipeline import Pipeline
 
 PAPER = REPLAY_DIR / "paper-sim.log"
 

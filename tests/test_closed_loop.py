@@ -15,10 +15,9 @@ import pytest
 
 from vehicle_stack.cli import main
 from vehicle_stack.config import Config
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.planning.reference import Plan
-from vehicle_stack.replay import commands_digest, resolve_inputs, run_replay
 from vehicle_stack.sim.closed_loop import (
     ClosedLoopRun,
     plan_for,
@@ -26,6 +25,7 @@ from vehicle_stack.sim.closed_loop import (
     summarize,
     urban_scenario,
 )
+from vehicle_stack.stack.replay import commands_digest, resolve_inputs, run_replay
 
 CFG = Config()
 TS = CFG.mpc.ts_s

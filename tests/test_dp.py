@@ -17,17 +17,17 @@ import numpy as np
 import pytest
 
 from vehicle_stack.cli import main
-from vehicle_stack.planner import load_inputs
-from vehicle_stack.planning import dp
-from vehicle_stack.planning.reference import Plan
-from vehicle_stack.planning.route import Route
-from vehicle_stack.vehicle import (
+from vehicle_stack.commands.plan import load_inputs
+from vehicle_stack.model.vehicle import (
     J_PER_KWH,
     VehicleParams,
     air_drag,
     gravity_force,
     rolling_resistance,
 )
+from vehicle_stack.planning import dp
+from vehicle_stack.planning.reference import Plan
+from vehicle_stack.planning.route import Route
 
 VEH = VehicleParams()
 KMH = 3.6

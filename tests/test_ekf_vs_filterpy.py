@@ -17,10 +17,10 @@ from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config, EstimatorConfig
 from vehicle_stack.estimation.ekf import GradeMapEKF
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.logs import read_log
-from vehicle_stack.pipeline import Pipeline
-from vehicle_stack.vehicle import G
+from vehicle_stack.io.logs import read_log
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.model.vehicle import G
+from vehicle_stack.stack.pipeline import Pipeline
 
 REPLAY = Path(__file__).resolve().parents[1] / "replay"
 

@@ -15,7 +15,7 @@ from vehicle_stack.cli import main
 from vehicle_stack.estimation.bias import fit_linear_bias, measured_inclination, slope_error
 from vehicle_stack.estimation.ekf import EkfNoise, GradeMapEKF
 from vehicle_stack.estimation.preprocessing import InclinationMeter
-from vehicle_stack.vehicle import G
+from vehicle_stack.model.vehicle import G
 
 REPLAY = Path(__file__).resolve().parent.parent / "replay"
 

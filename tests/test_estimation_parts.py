@@ -12,7 +12,7 @@ from vehicle_stack.estimation.ekf import EkfNoise, GradeMapEKF
 from vehicle_stack.estimation.map_matching import GradeProfileMatcher, MatchConfig
 from vehicle_stack.estimation.noise import WhiteNoiseMonitor
 from vehicle_stack.estimation.preprocessing import InclinationMeter, StreamingLowPass
-from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.maps.grade_map import GradeMap
 
 
 def hilly_map(length: float = 3000.0) -> GradeMap:

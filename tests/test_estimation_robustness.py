@@ -216,7 +216,7 @@ def test_global_match_finds_the_hills_of_a_mostly_flat_map() -> None:
     """The flatness test judges the stretch matched, not the whole map: a drive through
     the one hilly section of a flat 20 km map is located by the global search."""
     from vehicle_stack.estimation.map_matching import GradeProfileMatcher, MatchConfig
-    from vehicle_stack.grade_map import GradeMap
+    from vehicle_stack.maps.grade_map import GradeMap
 
     s = np.arange(0.0, 20000.0, 5.0)
     hills = (s > 8000) & (s < 11000)

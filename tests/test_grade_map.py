@@ -1,4 +1,4 @@
-"""Tests of the prior road-grade map p(s) (vehicle_stack.grade_map)."""
+"""Tests of the prior road-grade map p(s) (vehicle_stack.maps.grade_map)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 import vehicle_stack
 from vehicle_stack.cli import main
 from vehicle_stack.errors import InputError
-from vehicle_stack.grade_map import (
+from vehicle_stack.maps.grade_map import (
     EARTH_RADIUS_M,
     MAX_ABS_GRADE,
     GradeMap,
@@ -721,7 +721,7 @@ def test_scalar_lookup_is_grade_at_and_dgrade_ds_at_bit_for_bit() -> None:
     every node, both ends, just outside, NaN."""
     import math
 
-    from vehicle_stack.grade_map import GradeMap
+    from vehicle_stack.maps.grade_map import GradeMap
 
     rng = np.random.default_rng(3)
     s = np.cumsum(rng.uniform(0.5, 20.0, 400))

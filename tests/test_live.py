@@ -15,13 +15,13 @@ from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.live import BusMonitor, error_classes, open_bus, run_loop, sysfs_link
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
+from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import CommandMode
-from vehicle_stack.pipeline import Pipeline
 from vehicle_stack.planning.reference import References
 from vehicle_stack.planning.route import Route
+from vehicle_stack.stack.live import BusMonitor, error_classes, open_bus, run_loop, sysfs_link
+from vehicle_stack.stack.pipeline import Pipeline
 
 REPLAY = Path(__file__).resolve().parents[1] / "replay"
 

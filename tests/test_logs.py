@@ -19,7 +19,7 @@ from conftest import PaperTruth, ReplayRun, SimulatedLog, run_cli, simulate_json
 from vehicle_stack.can.checksums import vs_crc8
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.errors import InputError
-from vehicle_stack.logs import log_stem, read_log, write_log
+from vehicle_stack.io.logs import log_stem, read_log, write_log
 from vehicle_stack.sim.run import sensor_frames
 
 CSV_BUG = (

@@ -17,7 +17,7 @@ from scipy.optimize import Bounds, LinearConstraint, minimize
 
 from vehicle_stack.config import MpcConfig
 from vehicle_stack.control.mpc import TrackingMpc
-from vehicle_stack.vehicle import VehicleParams
+from vehicle_stack.model.vehicle import VehicleParams
 
 Array = npt.NDArray[np.float64]
 P = VehicleParams()

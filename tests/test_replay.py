@@ -29,7 +29,7 @@ from vehicle_stack.cli import main
 from vehicle_stack.config import Config
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.planning.reference import References
-from vehicle_stack.replay import commands_digest
+from vehicle_stack.stack.replay import commands_digest
 
 CFG = Config()
 RATE_STEP_N = CFG.safety.rate_limit_n_per_s * CFG.mpc.ts_s  # 5000 N/s * 0.2 s = 1000 N
@@ -327,11 +327,11 @@ def test_a_bounded_history_keeps_memory_flat_and_the_metrics_equal() -> None:
     running metrics (RMSE, final, max error, counts) equal those of a replay keeping all."""
     from vehicle_stack.can.codec import Codec
     from vehicle_stack.can.profile import load_profile
-    from vehicle_stack.grade_map import GradeMap
-    from vehicle_stack.logs import read_log
-    from vehicle_stack.pipeline import Pipeline
+    from vehicle_stack.io.logs import read_log
+    from vehicle_stack.maps.grade_map import GradeMap
     from vehicle_stack.planning.route import Route
-    from vehicle_stack.replay import read_manifest
+    from vehicle_stack.stack.pipeline import Pipeline
+    from vehicle_stack.stack.replay import read_manifest
 
     log = REPLAY_DIR / "paper-sim.log"
     manifest = read_manifest(log)
@@ -360,10 +360,10 @@ def test_a_bounded_history_keeps_memory_flat_and_the_metrics_equal() -> None:
 def _paper_pipeline():
     from vehicle_stack.can.codec import Codec
     from vehicle_stack.can.profile import load_profile
-    from vehicle_stack.grade_map import GradeMap
-    from vehicle_stack.pipeline import Pipeline
+    from vehicle_stack.maps.grade_map import GradeMap
     from vehicle_stack.planning.route import Route
-    from vehicle_stack.replay import read_manifest
+    from vehicle_stack.stack.pipeline import Pipeline
+    from vehicle_stack.stack.replay import read_manifest
 
     manifest = read_manifest(REPLAY_DIR / "paper-sim.log")
     gm = GradeMap.load_csv(REPLAY_DIR / manifest["map"])
@@ -385,7 +385,7 @@ def _commands_of(frames: list[can.Message]) -> list[tuple[float, bytes]]:
 def test_one_frame_far_ahead_does_not_move_the_clock(ahead_s: float) -> None:
     """A wheel frame (valid) and an unknown frame stamped far ahead are rejected
     (``timestamp_ahead``) and change no command: they never move the clock."""
-    from vehicle_stack.logs import read_log
+    from vehicle_stack.io.logs import read_log
 
     frames = []
     for f in read_log(REPLAY_DIR / "paper-sim.log"):
@@ -402,8 +402,8 @@ def test_one_frame_far_ahead_does_not_move_the_clock(ahead_s: float) -> None:
 def test_a_real_silence_is_a_gap_after_the_frames_agree() -> None:
     """All frames missing for 8 s (a paused logger): the first CLOCK_STEP_FRAMES after it
     are held back, then the clock jumps (a gap) and the estimate bridges it."""
-    from vehicle_stack.logs import read_log
-    from vehicle_stack.pipeline import CLOCK_STEP_FRAMES
+    from vehicle_stack.io.logs import read_log
+    from vehicle_stack.stack.pipeline import CLOCK_STEP_FRAMES
 
     frames = []
     for f in read_log(REPLAY_DIR / "paper-sim.log"):

@@ -16,7 +16,7 @@ from conftest import REPLAY_DIR
 from test_bad_input import with_sidecars
 
 from vehicle_stack.cli import main
-from vehicle_stack.logs import read_log, write_log
+from vehicle_stack.io.logs import read_log, write_log
 
 PAPER = REPLAY_DIR / "paper-sim.log"
 

@@ -10,7 +10,7 @@ from vehicle_stack.config import MpcConfig, SafetyConfig
 from vehicle_stack.control.mpc import TrackingMpc
 from vehicle_stack.control.safety import SafetyGate
 from vehicle_stack.messages import CommandMode
-from vehicle_stack.vehicle import VehicleParams
+from vehicle_stack.model.vehicle import VehicleParams
 
 P = VehicleParams()
 TS = 0.2

@@ -9,9 +9,9 @@ import pytest
 from conftest import PaperTruth, SimulatedLog
 
 from vehicle_stack.can.codec import Codec
+from vehicle_stack.model.vehicle import G
 from vehicle_stack.sim.run import PLANT_DT
 from vehicle_stack.sim.sensors import SensorModel, accel_bias, accelerometer, wheel_speeds
-from vehicle_stack.vehicle import G
 
 
 # ------------------------------------------------------------------------------ wheels

@@ -26,10 +26,10 @@ from tests.test_deploy import layout_paths
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.config import Config, MpcConfig, TelemetryConfig, load_config
 from vehicle_stack.errors import InputError
-from vehicle_stack.live import run_loop
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
 from vehicle_stack.messages import Acceleration, WheelSpeeds
 from vehicle_stack.planning.reference import References
+from vehicle_stack.stack.live import run_loop
 from vehicle_stack.telemetry.publisher import TelemetryPublisher, make_publisher
 from vehicle_stack.telemetry.recorder import Recorder, read_mcap, read_mcap_tolerant
 from vehicle_stack.telemetry.report import make_report

@@ -29,9 +29,9 @@ import pytest
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
-from vehicle_stack.logs import read_log, write_log
+from vehicle_stack.io.logs import read_log, write_log
 from vehicle_stack.messages import CommandMode
-from vehicle_stack.replay import resolve_inputs, run_replay
+from vehicle_stack.stack.replay import resolve_inputs, run_replay
 
 ROOT = Path(__file__).resolve().parents[1]
 REPLAY = ROOT / "replay"

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from vehicle_stack.sim.plant import plant_step
-from vehicle_stack.vehicle import (
+from vehicle_stack.model.vehicle import (
     J_PER_KWH,
     VehicleParams,
     acceleration,
@@ -20,6 +19,7 @@ from vehicle_stack.vehicle import (
     rolling_resistance,
     traction_energy_kwh,
 )
+from vehicle_stack.sim.plant import plant_step
 
 P = VehicleParams()
 ROLL_FLAT = 1360 * 9.81 * 0.01  # 133.416 N

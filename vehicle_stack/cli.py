@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from vehicle_stack.config import load_config
 from vehicle_stack.errors import InputError
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
 
 if TYPE_CHECKING:
     import can
@@ -51,7 +51,7 @@ def _replay_json(
     realtime: bool = False,
     bus: can.BusABC | None = None,
 ) -> dict[str, Any]:
-    from vehicle_stack.replay import resolve_inputs, run_replay
+    from vehicle_stack.stack.replay import resolve_inputs, run_replay
 
     read_log(log_path)  # a missing or empty log is reported before anything else
     config = load_config(Path(args.config) if args.config else None)
@@ -83,11 +83,11 @@ def _cmd_run(args: argparse.Namespace) -> dict[str, Any] | None:
 
     from vehicle_stack.can.codec import Codec
     from vehicle_stack.can.profile import load_profile
-    from vehicle_stack.grade_map import GradeMap
-    from vehicle_stack.live import open_bus, run_loop, stop_on_signals
-    from vehicle_stack.pipeline import Pipeline
+    from vehicle_stack.maps.grade_map import GradeMap
     from vehicle_stack.planning.reference import Plan, References
     from vehicle_stack.planning.route import Route
+    from vehicle_stack.stack.live import open_bus, run_loop, stop_on_signals
+    from vehicle_stack.stack.pipeline import Pipeline
     from vehicle_stack.telemetry.publisher import make_publisher
 
     config = load_config(Path(args.config) if args.config else None)
@@ -136,7 +136,7 @@ def _cmd_replay(args: argparse.Namespace) -> dict[str, Any]:
         raise InputError("replay: --interface and --channel name a bus together")
     if args.interface is None:
         return _replay_json(args, Path(args.log), realtime=args.realtime)
-    from vehicle_stack.live import open_bus
+    from vehicle_stack.stack.live import open_bus
 
     read_log(Path(args.log))  # a bad log is reported before the bus is opened
     bus = open_bus(args.interface, args.channel)
@@ -178,7 +178,7 @@ def _progress_bar(log: Path, enabled: bool) -> Iterator[Callable[[int], None]]:
     """A progress bar on stderr (tqdm) over the log's frames (total from its manifest)."""
     from tqdm import tqdm
 
-    from vehicle_stack.replay import read_manifest
+    from vehicle_stack.stack.replay import read_manifest
 
     total = read_manifest(log).get("frames")
     with tqdm(
@@ -256,7 +256,7 @@ def _print_demo_table(r: dict[str, Any]) -> None:
 def _cmd_map_build(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
 
-    from vehicle_stack.grade_map import build_map_report
+    from vehicle_stack.maps.grade_map import build_map_report
 
     held = {"auto": None, "yes": True, "no": False}[args.held_altitude]
     gm, report = build_map_report(
@@ -285,7 +285,7 @@ def _cmd_map_build(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_calibrate_bias(args: argparse.Namespace) -> dict[str, Any]:
-    from vehicle_stack.bias_calibration import calibrate_bias
+    from vehicle_stack.commands.calibrate_bias import calibrate_bias
 
     return calibrate_bias(
         Path(args.log),
@@ -298,7 +298,7 @@ def _cmd_calibrate_bias(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_plan(args: argparse.Namespace) -> dict[str, Any]:
-    from vehicle_stack.planner import run_plan
+    from vehicle_stack.commands.plan import run_plan
 
     return run_plan(args.route, args.gamma, Path(args.out), args.map, args.ds, args.dv, args.inputs)
 

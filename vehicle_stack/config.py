@@ -7,10 +7,10 @@ from pathlib import Path
 
 from vehicle_stack.estimation.ekf import EkfNoise
 from vehicle_stack.estimation.map_matching import MatchConfig
+from vehicle_stack.estimation.monitor import MonitorConfig
 from vehicle_stack.estimation.odometry_filter import OdometryNoise
-from vehicle_stack.monitor import MonitorConfig
-from vehicle_stack.tomlconf import from_dict, read_toml
-from vehicle_stack.vehicle import VehicleParams
+from vehicle_stack.io.tomlconf import from_dict, read_toml
+from vehicle_stack.model.vehicle import VehicleParams
 
 ESTIMATOR_KINDS = ("ekf", "map_odometry", "dead_reckoning")
 ESTIMATOR_STARTS = ("known", "global")

@@ -17,7 +17,7 @@ from pathlib import Path
 import can
 
 from vehicle_stack.cli import main
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
 
 
 def play(channel: str, drive: Path, stop: threading.Event) -> None:

@@ -9,8 +9,8 @@ from functools import cache
 import numpy as np
 
 from vehicle_stack.config import Config
+from vehicle_stack.estimation.monitor import FAULT_BITS
 from vehicle_stack.messages import CommandMode, Estimate
-from vehicle_stack.monitor import FAULT_BITS
 from vehicle_stack.planning.reference import Plan
 from vehicle_stack.sim.closed_loop import ClosedLoopRun, plan_for, run_closed_loop, urban_scenario
 from vehicle_stack.sim.faults import Fault, FaultInjector

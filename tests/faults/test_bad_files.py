@@ -22,7 +22,7 @@ from test_bad_input import (  # the helpers, not the tests
 )
 
 from vehicle_stack.cli import main
-from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.maps.grade_map import GradeMap
 
 HILLY_BLF = REPLAY_DIR / "hilly-drive.blf"
 

@@ -9,9 +9,9 @@ import pytest
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
-from vehicle_stack.logs import read_log
-from vehicle_stack.monitor import FAULT_BITS, InputMonitor, MonitorConfig
-from vehicle_stack.pipeline import Pipeline
+from vehicle_stack.estimation.monitor import FAULT_BITS, InputMonitor, MonitorConfig
+from vehicle_stack.io.logs import read_log
+from vehicle_stack.stack.pipeline import Pipeline
 
 LOGS = Path(__file__).resolve().parents[3] / "shared" / "data" / "canlogs-eldominio"
 

@@ -25,7 +25,7 @@ from conftest import REPLAY_DIR
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.telemetry.recorder import read_mcap, read_mcap_tolerant
 from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint

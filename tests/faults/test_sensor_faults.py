@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from faults.sim_runs import CFG, T_FAULT, TS, FaultRun, bit, fault_run
+from vehicle_stack.estimation.monitor import MonitorConfig
 from vehicle_stack.messages import CommandMode
-from vehicle_stack.monitor import MonitorConfig
 from vehicle_stack.sim.faults import Fault
 
 STATUS_S = CFG.status_period_s
@@ -185,7 +185,7 @@ def test_clock_step_keeps_the_commands_coming() -> None:
     run = faulty("clock_steps_back_1s")
     pl = run.run.pipeline
     assert pl.clock_steps == 1
-    from vehicle_stack.pipeline import CLOCK_STEP_FRAMES
+    from vehicle_stack.stack.pipeline import CLOCK_STEP_FRAMES
 
     assert pl.rejected["timestamp_backwards"] == CLOCK_STEP_FRAMES
     # commands are stamped on the stepped clock from then on: count them per control tick

@@ -30,14 +30,14 @@ from conftest import REPLAY_DIR, make_pipeline
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.live import open_bus, run_loop
-from vehicle_stack.logs import read_log, write_log
-from vehicle_stack.pipeline import Pipeline
+from vehicle_stack.io.logs import read_log, write_log
+from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.planning.reference import References
 from vehicle_stack.planning.route import Route
 from vehicle_stack.sim.run import drive, sensor_frames
 from vehicle_stack.sim.scenarios import Scenario, build_scenario, paper_sim_road, traffic_route
+from vehicle_stack.stack.live import open_bus, run_loop
+from vehicle_stack.stack.pipeline import Pipeline
 
 LONG = os.environ.get("VEHICLE_STACK_LONG_TESTS") == "1"
 HISTORY_BYTES_PER_TICK = 700  # measured 450-520 (ForceCommand, solve time, errors)

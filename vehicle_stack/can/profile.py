@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from vehicle_stack.errors import InputError
-from vehicle_stack.tomlconf import from_dict, read_toml
+from vehicle_stack.io.tomlconf import from_dict, read_toml
 
 PROFILE_DIR = Path(__file__).resolve().parent.parent / "data" / "dbc" / "profiles"
 

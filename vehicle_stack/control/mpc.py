@@ -29,7 +29,7 @@ import numpy.typing as npt
 import osqp
 import scipy.sparse as sp
 
-from vehicle_stack.vehicle import VehicleParams
+from vehicle_stack.model.vehicle import VehicleParams
 
 Array = npt.NDArray[np.float64]
 KN = 1000.0

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from vehicle_stack.config import SafetyConfig
 from vehicle_stack.messages import CommandMode
-from vehicle_stack.vehicle import VehicleParams
+from vehicle_stack.model.vehicle import VehicleParams
 
 
 @dataclass

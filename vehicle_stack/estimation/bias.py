@@ -26,8 +26,8 @@ import numpy as np
 import numpy.typing as npt
 
 from vehicle_stack.estimation.preprocessing import InclinationMeter
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.vehicle import G
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.model.vehicle import G
 
 Array = npt.NDArray[np.float64]
 

@@ -35,8 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.vehicle import G
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.model.vehicle import G
 
 Array = npt.NDArray[np.float64]
 

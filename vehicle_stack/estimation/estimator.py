@@ -23,9 +23,9 @@ from vehicle_stack.estimation.map_matching import Fix, GradeProfileMatcher
 from vehicle_stack.estimation.noise import WhiteNoiseMonitor
 from vehicle_stack.estimation.odometry_filter import OdometryFilter
 from vehicle_stack.estimation.preprocessing import InclinationMeter
-from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import Estimate, EstimatorMode
-from vehicle_stack.vehicle import G
+from vehicle_stack.model.vehicle import G
 
 
 @dataclass

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.maps.grade_map import GradeMap
 
 Array = npt.NDArray[np.float64]
 

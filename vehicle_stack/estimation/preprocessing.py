@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import signal
 
-from vehicle_stack.vehicle import G
+from vehicle_stack.model.vehicle import G
 
 
 @dataclass

@@ -20,11 +20,11 @@ from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.experiments import output_and_runs
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
 from vehicle_stack.messages import ReferencePosition
-from vehicle_stack.pipeline import Pipeline
-from vehicle_stack.replay import resolve_inputs
 from vehicle_stack.sim.export import simulate_to_log
+from vehicle_stack.stack.pipeline import Pipeline
+from vehicle_stack.stack.replay import resolve_inputs
 
 NAME = "global-start"
 ENTRIES_S = (0.0, 300.0, 600.0)

@@ -20,8 +20,8 @@ from typing import Any
 from vehicle_stack.config import Config, EstimatorConfig
 from vehicle_stack.estimation.map_matching import MatchConfig
 from vehicle_stack.experiments import output_and_runs
-from vehicle_stack.replay import resolve_inputs, run_replay
 from vehicle_stack.sim.export import simulate_to_log
+from vehicle_stack.stack.replay import resolve_inputs, run_replay
 
 NAME = "paper-localization"
 PAPER_MEAN = {"rmse_vi_m": 0.83, "rmse_ekf_m": 0.14}

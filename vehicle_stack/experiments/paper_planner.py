@@ -14,8 +14,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from vehicle_stack.commands.plan import DEFAULT_ROUTE, load_inputs
 from vehicle_stack.errors import InputError
-from vehicle_stack.planner import DEFAULT_ROUTE, load_inputs
 from vehicle_stack.planning import dp
 
 NAME = "paper-planner"

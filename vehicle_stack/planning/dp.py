@@ -74,15 +74,15 @@ import numpy as np
 import numpy.typing as npt
 
 from vehicle_stack.errors import InputError
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.planning.reference import Plan
-from vehicle_stack.planning.route import Route
-from vehicle_stack.vehicle import (
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.model.vehicle import (
     VehicleParams,
     gravity_force,
     rolling_resistance,
     traction_energy_kwh,
 )
+from vehicle_stack.planning.reference import Plan
+from vehicle_stack.planning.route import Route
 
 Array = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from vehicle_stack.csvio import check_increasing, read_columns, write_columns
-from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.io.csvio import check_increasing, read_columns, write_columns
+from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.planning.route import Route
 
 Array = npt.NDArray[np.float64]

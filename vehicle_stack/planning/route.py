@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from vehicle_stack.csvio import check_increasing, read_columns, write_columns
 from vehicle_stack.errors import InputError
+from vehicle_stack.io.csvio import check_increasing, read_columns, write_columns
 
 Array = npt.NDArray[np.float64]
 

@@ -39,9 +39,9 @@ from vehicle_stack.can.rx_checks import RxChecks
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
-from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import CommandMode, Estimate
-from vehicle_stack.pipeline import Pipeline
+from vehicle_stack.model.vehicle import traction_energy_kwh
 from vehicle_stack.planning import dp
 from vehicle_stack.planning.reference import Plan, References
 from vehicle_stack.planning.route import Route
@@ -57,7 +57,7 @@ from vehicle_stack.sim.scenarios import (
     survey_map,
 )
 from vehicle_stack.sim.sensors import accelerometer, wheel_speeds
-from vehicle_stack.vehicle import traction_energy_kwh
+from vehicle_stack.stack.pipeline import Pipeline
 
 Array = npt.NDArray[np.float64]
 POSITION_SOURCES = ("estimate", "truth", "dead_reckoning")
@@ -70,7 +70,7 @@ WHEEL_NAMES = ("WHEEL_SPEED_FL", "WHEEL_SPEED_FR", "WHEEL_SPEED_RL", "WHEEL_SPEE
 def urban_scenario(seed: int) -> Scenario:
     """The bundled ``urban-12km`` route on its own grade (the Omaha road), with the
     ``hilly-drive`` sensors and a prior map from a 2 m RMSE elevation source."""
-    from vehicle_stack.planner import resolve_route
+    from vehicle_stack.commands.plan import resolve_route
 
     rng = np.random.default_rng(seed)
     road = _omaha_road()
@@ -400,7 +400,7 @@ def simulate_closed_loop(
     position: str = "estimate",
 ) -> dict[str, Any]:
     """``simulate --closed-loop``: run, write the log (both directions) and side files."""
-    from vehicle_stack.logs import write_log
+    from vehicle_stack.io.logs import write_log
     from vehicle_stack.sim.export import sidecar, write_manifest, write_side_files
 
     scenario = closed_loop_scenario(scenario_name, seed)

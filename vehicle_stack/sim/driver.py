@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from vehicle_stack.model.vehicle import VehicleParams, resistive_force
 from vehicle_stack.planning.route import Route
-from vehicle_stack.vehicle import VehicleParams, resistive_force
 
 Array = npt.NDArray[np.float64]
 

@@ -9,7 +9,7 @@ from typing import Any
 from vehicle_stack import __version__
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
-from vehicle_stack.logs import log_stem, write_log
+from vehicle_stack.io.logs import log_stem, write_log
 from vehicle_stack.sim.run import Truth, drive, sensor_frames
 from vehicle_stack.sim.scenarios import Scenario, build_scenario
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.vehicle import VehicleParams
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.model.vehicle import VehicleParams
 
 
 def plant_step(

@@ -21,12 +21,12 @@ import numpy as np
 import numpy.typing as npt
 from scipy.ndimage import gaussian_filter1d
 
-from vehicle_stack.csvio import read_columns
 from vehicle_stack.errors import InputError
-from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.io.csvio import read_columns
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.model.vehicle import VehicleParams
 from vehicle_stack.planning.route import Route
 from vehicle_stack.sim.sensors import SensorModel
-from vehicle_stack.vehicle import VehicleParams
 
 Array = npt.NDArray[np.float64]
 DATA = Path(__file__).resolve().parent.parent / "data"

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from vehicle_stack.vehicle import G
+from vehicle_stack.model.vehicle import G
 
 Array = npt.NDArray[np.float64]
 

@@ -22,7 +22,7 @@ def main(argv: list[str]) -> int:
     repo = HERE.parents[2]
     if str(repo) not in sys.path:
         sys.path.insert(0, str(repo))
-    from vehicle_stack.grade_map import GradeMap, load_track
+    from vehicle_stack.maps.grade_map import GradeMap, load_track
 
     shared = Path(argv[1]) if len(argv) > 1 else repo.parent / "shared" / "data"
     lat, lon, alt = load_track(shared / "roads" / "driveplotr" / "nds_drive15.csv")

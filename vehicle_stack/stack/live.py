@@ -32,7 +32,7 @@ from typing import Any
 import can
 
 from vehicle_stack.errors import InputError
-from vehicle_stack.pipeline import Pipeline
+from vehicle_stack.stack.pipeline import Pipeline
 
 log = logging.getLogger(__name__)
 

@@ -20,12 +20,12 @@ from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
-from vehicle_stack.grade_map import GradeMap
-from vehicle_stack.logs import log_stem, read_log, write_log
-from vehicle_stack.pipeline import MAX_GAP_S, MAX_TIMESTAMP, Pipeline
+from vehicle_stack.io.logs import log_stem, read_log, write_log
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.model.vehicle import traction_energy_kwh
 from vehicle_stack.planning.reference import Plan, References
 from vehicle_stack.planning.route import Route
-from vehicle_stack.vehicle import traction_energy_kwh
+from vehicle_stack.stack.pipeline import MAX_GAP_S, MAX_TIMESTAMP, Pipeline
 
 
 def manifest_path(log: Path) -> Path:
@@ -177,7 +177,7 @@ def run_replay(
     sent: list[can.Message] = []
     monitor = None
     if bus is not None:
-        from vehicle_stack.live import BusMonitor, link_probe, send_frames
+        from vehicle_stack.stack.live import BusMonitor, link_probe, send_frames
 
         monitor = BusMonitor(link=link_probe(bus))
     first = last = None

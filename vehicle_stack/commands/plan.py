@@ -14,12 +14,12 @@ from typing import Any
 import numpy as np
 
 from vehicle_stack.errors import InputError
-from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.model.vehicle import VehicleParams
 from vehicle_stack.planning import dp
 from vehicle_stack.planning.route import Route
-from vehicle_stack.vehicle import VehicleParams
 
-ROUTES_DIR = Path(__file__).resolve().parent / "data" / "routes"
+ROUTES_DIR = Path(__file__).resolve().parents[1] / "data" / "routes"
 DEFAULT_ROUTE = "urban-12km"
 
 

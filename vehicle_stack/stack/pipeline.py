@@ -20,7 +20,8 @@ from vehicle_stack.config import Config
 from vehicle_stack.control.mpc import TrackingMpc
 from vehicle_stack.control.safety import SafetyGate
 from vehicle_stack.estimation.estimator import Estimator
-from vehicle_stack.grade_map import GradeMap
+from vehicle_stack.estimation.monitor import InputMonitor
+from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import (
     Acceleration,
     CommandMode,
@@ -30,10 +31,9 @@ from vehicle_stack.messages import (
     StackState,
     WheelSpeeds,
 )
-from vehicle_stack.monitor import InputMonitor
+from vehicle_stack.model.vehicle import G
 from vehicle_stack.planning.reference import Preview, References
 from vehicle_stack.telemetry.health import LatencyWindow, RateWindow
-from vehicle_stack.vehicle import G
 
 MEASUREMENT_TOPICS: dict[type, str] = {
     WheelSpeeds: "measurement/wheel_speed",

@@ -21,10 +21,10 @@ from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.bias import fit_linear_bias, measured_inclination, slope_error
 from vehicle_stack.estimation.preprocessing import InclinationMeter
-from vehicle_stack.logs import read_log
+from vehicle_stack.io.logs import read_log
 from vehicle_stack.messages import Acceleration, ReferencePosition, WheelSpeeds
-from vehicle_stack.pipeline import Pipeline
-from vehicle_stack.replay import resolve_inputs
+from vehicle_stack.stack.pipeline import Pipeline
+from vehicle_stack.stack.replay import resolve_inputs
 
 
 def calibrate_bias(
