@@ -1,0 +1,1 @@
+"""The paper's vehicle model: parameters, longitudinal forces and energy (Eq. 7)."""

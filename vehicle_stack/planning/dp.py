@@ -62,6 +62,10 @@ Solution
 Energy: positive traction work sum(max(u, 0) v dt) = sum(max(u, 0)) ds through
 ``vehicle.traction_energy_kwh``, with dt = ds / mean speed (exact under constant
 acceleration), the same accounting for the plan and for the traffic-flow baseline.
+
+Why one module of about 650 lines: the stage grid, the bounds and the two sweeps are one
+algorithm that shares its invariants (node rounding, the landing inputs, the feasible node
+ranges); split, the parts would have to export those private helpers to each other.
 """
 
 from __future__ import annotations
