@@ -26,9 +26,9 @@ from typing import Any
 import benchlib
 import numpy as np
 
-from vehicle_stack.commands.plan import load_inputs
 from vehicle_stack.model.vehicle import VehicleParams, gravity_force, rolling_resistance
 from vehicle_stack.planning import dp
+from vehicle_stack.planning.inputs import load_inputs
 
 GAMMA = 10.0
 N_INPUTS = 61

@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from vehicle_stack.cli import main
-from vehicle_stack.commands.plan import load_inputs
 from vehicle_stack.model.vehicle import (
     J_PER_KWH,
     VehicleParams,
@@ -26,6 +25,7 @@ from vehicle_stack.model.vehicle import (
     rolling_resistance,
 )
 from vehicle_stack.planning import dp
+from vehicle_stack.planning.inputs import load_inputs
 from vehicle_stack.planning.reference import Plan
 from vehicle_stack.planning.route import Route
 

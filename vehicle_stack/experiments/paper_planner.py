@@ -14,9 +14,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from vehicle_stack.commands.plan import DEFAULT_ROUTE, load_inputs
 from vehicle_stack.errors import InputError
 from vehicle_stack.planning import dp
+from vehicle_stack.planning.inputs import DEFAULT_ROUTE, load_inputs
 
 NAME = "paper-planner"
 GAMMAS = (10.0, 0.1)

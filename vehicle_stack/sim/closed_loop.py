@@ -70,7 +70,7 @@ WHEEL_NAMES = ("WHEEL_SPEED_FL", "WHEEL_SPEED_FR", "WHEEL_SPEED_RL", "WHEEL_SPEE
 def urban_scenario(seed: int) -> Scenario:
     """The bundled ``urban-12km`` route on its own grade (the Omaha road), with the
     ``hilly-drive`` sensors and a prior map from a 2 m RMSE elevation source."""
-    from vehicle_stack.commands.plan import resolve_route
+    from vehicle_stack.planning.inputs import resolve_route
 
     rng = np.random.default_rng(seed)
     road = _omaha_road()
