@@ -8,23 +8,44 @@ frame, the time base of ``estimator.bias_calibration``.
 
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from vehicle_stack.can.codec import Codec
-from vehicle_stack.can.profile import load_profile
-from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
-from vehicle_stack.estimation.bias import fit_linear_bias, measured_inclination, slope_error
-from vehicle_stack.estimation.preprocessing import InclinationMeter
-from vehicle_stack.io.logs import read_log
-from vehicle_stack.messages import Acceleration, ReferencePosition, WheelSpeeds
-from vehicle_stack.stack.pipeline import Pipeline
-from vehicle_stack.stack.replay import resolve_inputs
+
+if TYPE_CHECKING:
+    from vehicle_stack.commands import Subparsers
+    from vehicle_stack.config import Config
+
+
+def add_parser(subparsers: Subparsers) -> None:
+    p = subparsers.add_parser(
+        "calibrate-bias", help="the paper's accelerometer bias fit on a drive"
+    )
+    p.add_argument("log", help="a drive with the reference unit (the calibration GPS)")
+    p.add_argument("--map", help="grade map CSV (default: the log's manifest)")
+    p.add_argument("--from", dest="t_from", type=float, default=0.0, help="stretch start, s")
+    p.add_argument("--to", dest="t_to", type=float, default=float("inf"), help="stretch end, s")
+    p.add_argument("--no-offset", action="store_true", help="the paper's form b t (no b0)")
+    p.add_argument("--config", help="stack config TOML (low-pass, profile)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from vehicle_stack.config import load_config
+
+    return calibrate_bias(
+        Path(args.log),
+        load_config(Path(args.config) if args.config else None),
+        Path(args.map) if args.map else None,
+        args.t_from,
+        args.t_to,
+        with_offset=not args.no_offset,
+    )
 
 
 def calibrate_bias(
@@ -37,6 +58,17 @@ def calibrate_bias(
 ) -> dict[str, Any]:
     """Fit e_slope(t) ~ b0 + b t on [t_from_s, t_to_s] of the log against the map (default:
     the log's manifest map). Returns the fit and the config keys to use it."""
+    import numpy as np
+
+    from vehicle_stack.can.codec import Codec
+    from vehicle_stack.can.profile import load_profile
+    from vehicle_stack.estimation.bias import fit_linear_bias, measured_inclination, slope_error
+    from vehicle_stack.estimation.preprocessing import InclinationMeter
+    from vehicle_stack.io.logs import read_log
+    from vehicle_stack.messages import Acceleration, ReferencePosition, WheelSpeeds
+    from vehicle_stack.stack.pipeline import Pipeline
+    from vehicle_stack.stack.replay import resolve_inputs
+
     if not 0.0 <= t_from_s < t_to_s:
         raise InputError("the calibration stretch needs 0 <= --from < --to")
     if not log.is_file():

@@ -1,27 +1,50 @@
-"""The ``plan`` command's edge: the plan CSV and its JSON.
+"""``vehicle-stack plan``: the energy-optimal v_ref(s) of a route, its plan CSV and JSON.
 
 The planner itself (``planning/dp.py``) is pure and ``planning/inputs.py`` reads the route
-and the grade map; this module runs it, writes the plan and reports the DESIGN.md keys.
+and the grade map; this command runs it, writes the plan and reports the DESIGN.md keys.
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from vehicle_stack.errors import InputError
-from vehicle_stack.model.vehicle import VehicleParams
-from vehicle_stack.planning import dp
-from vehicle_stack.planning.inputs import PlanInputs, load_inputs
+
+if TYPE_CHECKING:
+    from vehicle_stack.commands import Subparsers
+    from vehicle_stack.model.vehicle import VehicleParams
+    from vehicle_stack.planning import dp
+    from vehicle_stack.planning.inputs import PlanInputs
+
+
+def add_parser(subparsers: Subparsers) -> None:
+    p = subparsers.add_parser("plan", help="energy-optimal v_ref(s) by dynamic programming")
+    p.add_argument("--route", required=True, help="route CSV, or a bundled route name")
+    p.add_argument("--map", help="grade map CSV (default: the route's grade column)")
+    p.add_argument("--gamma", type=float, required=True, help="weight of (v - v_max)^2")
+    p.add_argument("--out", required=True, help="plan CSV to write")
+    p.add_argument("--ds", type=float, default=10.0, help="stage length, m (default 10)")
+    p.add_argument("--dv", type=float, default=0.1, help="speed grid step, m/s (default 0.1)")
+    p.add_argument("--inputs", type=int, default=61, help="input grid size (default 61)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    return run_plan(args.route, args.gamma, Path(args.out), args.map, args.ds, args.dv, args.inputs)
 
 
 def summary(
     result: dp.DPResult, baseline: dp.Profile, solve_s: float, inputs: PlanInputs
 ) -> dict[str, Any]:
     """The ``plan`` JSON: the DESIGN.md keys first, then what else is useful."""
+    import numpy as np
+
+    from vehicle_stack.planning import dp
+
     p = result.profile
     grid = result.grid
     v = p.plan.v_ref_mps
@@ -59,6 +82,9 @@ def run_plan(
     vehicle: VehicleParams | None = None,
 ) -> dict[str, Any]:
     """Plan a route, write the plan CSV (when ``out``) and return the ``plan`` JSON."""
+    from vehicle_stack.planning import dp
+    from vehicle_stack.planning.inputs import load_inputs
+
     if out is not None and not out.parent.is_dir():
         raise InputError(f"{out}: directory {out.parent} does not exist")
     inputs = load_inputs(route, map_path)

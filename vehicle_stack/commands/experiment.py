@@ -1,0 +1,31 @@
+"""``vehicle-stack experiment NAME``: one of the paper's results (``experiments/``)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from vehicle_stack.experiments import DEFAULT_OUT, EXPERIMENTS
+
+if TYPE_CHECKING:
+    from vehicle_stack.commands import Subparsers
+
+
+def add_parser(subparsers: Subparsers) -> None:
+    p = subparsers.add_parser("experiment", help="reproduce one of the paper's results")
+    p.add_argument("name", choices=sorted(EXPERIMENTS), help="the experiment")
+    p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output dir (default {DEFAULT_OUT})")
+    p.add_argument("--runs", type=int, help="repeats, for experiments that have them")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any] | None:
+    from vehicle_stack.experiments import render_experiment, run_experiment
+
+    result = run_experiment(args.name, Path(args.out), args.runs)
+    if args.json:
+        return result
+    print(render_experiment(args.name, result))
+    return None

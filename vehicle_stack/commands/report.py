@@ -1,0 +1,24 @@
+"""``vehicle-stack report RUN.mcap``: plots of a run, from its MCAP."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from vehicle_stack.commands import Subparsers
+
+
+def add_parser(subparsers: Subparsers) -> None:
+    p = subparsers.add_parser("report", help="plots of a run, from its MCAP")
+    p.add_argument("mcap", metavar="RUN.mcap")
+    p.add_argument("--out", required=True, metavar="PNG")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from vehicle_stack.telemetry.report import make_report
+
+    return make_report(Path(args.mcap), Path(args.out))

@@ -1,0 +1,84 @@
+"""``vehicle-stack run``: the stack live on a CAN bus until SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from vehicle_stack.commands._options import add_stack_inputs
+
+if TYPE_CHECKING:
+    from vehicle_stack.commands import Subparsers
+
+# a live run keeps the last this many commands and solve times (memory flat over days;
+# the health message has its own 1 s windows)
+LIVE_HISTORY = 1000
+
+
+def add_parser(subparsers: Subparsers) -> None:
+    p = subparsers.add_parser("run", help="live on a CAN bus until SIGINT/SIGTERM")
+    p.add_argument("--interface", required=True, help="python-can interface (socketcan, ...)")
+    p.add_argument("--channel", required=True, help="bus channel (vcan0, can0, ...)")
+    add_stack_inputs(p, "", " (no route: no commands are computed)")
+    p.add_argument("--health-log", metavar="F.jsonl", help="also append the health to a file")
+    p.add_argument("--json", action="store_true", help="print a summary JSON on exit")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any] | None:
+    """Live on a bus until SIGINT/SIGTERM (health goes to Zenoh; ``--json``: a summary on
+    exit)."""
+    import threading
+    import time
+
+    from vehicle_stack.can.codec import Codec
+    from vehicle_stack.can.profile import load_profile
+    from vehicle_stack.config import load_config
+    from vehicle_stack.maps.grade_map import GradeMap
+    from vehicle_stack.planning.reference import Plan, References
+    from vehicle_stack.planning.route import Route
+    from vehicle_stack.stack.live import open_bus, run_loop, stop_on_signals
+    from vehicle_stack.stack.pipeline import Pipeline
+    from vehicle_stack.telemetry.publisher import make_publisher
+
+    config = load_config(Path(args.config) if args.config else None)
+    codec = Codec(load_profile(args.profile or config.profile))
+    grade_map = GradeMap.load_csv(Path(args.map)) if args.map else None
+    route = Route.load_csv(Path(args.route)) if args.route else None
+    plan = Plan.load_csv(Path(args.plan)) if args.plan else None
+    refs = References(route, grade_map, plan) if route is not None else None
+    bus = open_bus(args.interface, args.channel)
+    publisher = make_publisher(config, Path(args.health_log) if args.health_log else None)
+    pipeline = Pipeline(
+        config,
+        codec,
+        grade_map,
+        refs,
+        publish=publisher.publish if publisher else None,
+        history=LIVE_HISTORY,
+    )
+    stop = threading.Event()
+    stop_on_signals(stop)
+    print(f"vehicle-stack: running on {args.interface}:{args.channel}", file=sys.stderr, flush=True)
+    try:
+        stats = run_loop(bus, pipeline, stop)
+    finally:
+        bus.shutdown()
+        if publisher is not None:
+            publisher.close()
+    summary = {
+        "frames": pipeline.frames,
+        "frames_used": pipeline.used,
+        "frames_rejected": dict(sorted(pipeline.rejected.items())),
+        "commands": pipeline.n_commands,
+        "telemetry_dropped": publisher.dropped if publisher is not None else 0,
+        "bus": stats.snapshot(time.monotonic()),
+    }
+    print(
+        f"vehicle-stack: stopped: {stats.received} frames in, {stats.sent} out, "
+        f"{stats.suppressed} not sent (bus down), bus errors {dict(stats.errors)}",
+        file=sys.stderr,
+    )
+    return summary if args.json else None
