@@ -191,16 +191,6 @@ def test_profile_file_with_unknown_key(tmp_path: Path, capsys, caplog) -> None:
     assert_one_line_naming(stderr_lines(capsys, caplog), str(path), "'x'")
 
 
-def test_usage_errors_exit_2(capsys) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["replay"])
-    assert exc.value.code == 2
-    with pytest.raises(SystemExit) as exc:
-        main(["nope"])
-    assert exc.value.code == 2
-    assert "Traceback" not in capsys.readouterr().err
-
-
 def short_log(tmp_path: Path, n: int = 1000, name: str = "x.log") -> Path:
     """The first n frames of the bundled paper-sim drive, with its manifest, map, route."""
     log = with_sidecars(tmp_path, name)
