@@ -15,8 +15,8 @@ demo: setup
 	$(VENV)/vehicle-stack demo --out out/demo
 
 lint: setup-test
-	$(VENV)/ruff check vehicle_stack tests $(wildcard bench)
-	$(VENV)/ruff format --check vehicle_stack tests $(wildcard bench)
+	$(VENV)/ruff check vehicle_stack tests
+	$(VENV)/ruff format --check vehicle_stack tests
 	$(VENV)/mypy vehicle_stack
 
 test: lint

@@ -1,10 +1,17 @@
-"""``vehicle-stack bench``: the issue-7 benchmark suite (bench/suite.py of a source
-checkout)."""
+"""``vehicle-stack bench``: the issue-7 benchmark suite (``vehicle_stack.bench.suite``).
+
+The benchmarks are the subpackage ``vehicle_stack.bench``, imported by name, and the suite
+runs each as ``python -m vehicle_stack.bench.NAME``. A top-level ``bench`` package of the
+checkout would be importable only with the checkout on ``sys.path``, which neither the
+``vehicle-stack`` script (the editable install maps ``vehicle_stack`` alone) nor a run from
+another directory has: it would need the path insert and file loading this replaces. They
+need nothing beyond the package's own dependencies. The results JSON stays the source
+checkout's ``bench/results.json`` (the default ``--out``).
+"""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -24,21 +31,15 @@ def add_parser(subparsers: Subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any] | None:
-    """The issue-7 benchmark suite (bench/suite.py of a source checkout)."""
-    import importlib.util
+    from vehicle_stack.bench import suite
 
-    suite_py = Path(__file__).resolve().parents[2] / "bench" / "suite.py"
-    if not suite_py.is_file():
-        raise InputError(f"{suite_py}: no bench/ here: run from a source checkout")
-    sys.path.insert(0, str(suite_py.parent))  # the scripts import bench/benchlib.py
-    spec = importlib.util.spec_from_file_location("vehicle_stack_bench_suite", suite_py)
-    assert spec is not None and spec.loader is not None
-    suite = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(suite)
+    if args.out is None and not suite.RESULTS.parent.is_dir():
+        here = suite.RESULTS.parent
+        raise InputError(f"{here}: no bench/ here (not a source checkout): give --out")
+    out = Path(args.out) if args.out else suite.RESULTS
     only = [n for n in (args.only or "").split(",") if n]
     try:
-        out = Path(args.out) if args.out else suite_py.parent / "results.json"
-        result: dict[str, Any] = suite.run(args.quick, only, out)
+        result = suite.run(args.quick, only, out)
     except ValueError as exc:
         raise InputError(str(exc)) from None
     if args.json:

@@ -12,7 +12,7 @@ Prints one JSON object:
   the lossless publisher allows, from the first publish until the recorder has written
   all of them (count checked in the MCAP read back).
 
-Usage: ``python bench/telemetry.py [--quick]``.
+Usage: ``python -m vehicle_stack.bench.telemetry [--quick]``.
 """
 
 from __future__ import annotations
@@ -24,8 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import benchlib
-
+from vehicle_stack.bench import benchlib
 from vehicle_stack.config import TelemetryConfig
 from vehicle_stack.messages import WheelSpeeds
 from vehicle_stack.telemetry.recorder import read_mcap

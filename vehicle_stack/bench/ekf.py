@@ -8,7 +8,7 @@ noise. Both run the whole sequence from the same start; the largest difference o
 and covariance is reported (target 1e-9). The stack's full filter (bias, scale and grade
 error states: n = 5) is timed too.
 
-Usage: ``python bench/ekf.py [--quick]``.
+Usage: ``python -m vehicle_stack.bench.ekf [--quick]``.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import benchlib
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from vehicle_stack.bench import benchlib
 from vehicle_stack.can.batch_decode import decode_batch, frames_by_id
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile

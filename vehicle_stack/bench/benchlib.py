@@ -32,8 +32,7 @@ from vehicle_stack.stack.replay import resolve_inputs
 from vehicle_stack.telemetry.schemas import key_expr
 from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint, zenoh_config
 
-ROOT = Path(__file__).resolve().parents[1]
-REPLAY = ROOT / "vehicle_stack" / "data" / "replay"
+REPLAY = Path(__file__).resolve().parents[1] / "data" / "replay"
 PAPER_SIM = REPLAY / "paper-sim.log"
 HILLY = REPLAY / "hilly-drive.blf"
 DISTRIBUTIONS = (
@@ -154,7 +153,8 @@ def bare_recorder(out: Path) -> Iterator[Callable[[str], zenoh.Publisher]]:
                 key_expr("bench", topic), congestion_control=zenoh.CongestionControl.BLOCK
             )
             deadline = time.monotonic() + 30.0
-            while not pub.matching_status.matching and time.monotonic() < deadline:
+            # zenoh 1.x returns a MatchingStatus; its stub says bool
+            while not pub.matching_status.matching and time.monotonic() < deadline:  # type: ignore[attr-defined]
                 time.sleep(0.02)
             pubs[topic] = pub
         return pubs[topic]

@@ -9,7 +9,7 @@
 - batch: ``batch_decode.decode_batch`` over each id's frames of both bundled drives
   against cantools ``Message.decode`` frame by frame; every value is compared.
 
-Usage: ``python bench/decode.py [--quick]``.
+Usage: ``python -m vehicle_stack.bench.decode [--quick]``.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import benchlib
 import numpy as np
 
+from vehicle_stack.bench import benchlib
 from vehicle_stack.can.batch_decode import decode_batch, frames_by_id
 from vehicle_stack.can.bit_layout import decode_frame
 from vehicle_stack.can.codec import Codec
@@ -54,7 +54,7 @@ def live(codec: Codec, frames: list[Any], repeats: int) -> dict[str, Any]:
 
     def bare() -> None:
         for f, rx in zip(frames, rxs, strict=True):
-            decode_frame(rx.layout, f.data)
+            decode_frame(rx.layout, f.data)  # type: ignore[arg-type]
 
     def bare_cantools() -> None:
         for f, rx in zip(frames, rxs, strict=True):
@@ -93,7 +93,7 @@ def batch(codec: Codec, logs: list[Any], repeats: int) -> dict[str, Any]:
             decode_s.append(float(np.median(times)))
             total_frames += len(data)
             t0 = time.perf_counter()
-            ref = [msg.decode(bytes(row), decode_choices=False) for row in data]
+            ref: list[Any] = [msg.decode(bytes(row), decode_choices=False) for row in data]
             cantools_s += time.perf_counter() - t0
             for name, col in values.items():
                 expect = np.asarray([r[name] for r in ref])

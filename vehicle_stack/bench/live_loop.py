@@ -14,7 +14,7 @@ full is a drop, as in the kernel.
   highest sustained rate. The sender shares the interpreter (GIL) with the loop, so the
   rate it reaches is reported with the one it aimed at.
 
-Usage: ``python bench/live_loop.py [--quick]``.
+Usage: ``python -m vehicle_stack.bench.live_loop [--quick]``.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ import threading
 import time
 from typing import Any
 
-import benchlib
 import can
 from can.interfaces.virtual import VirtualBus
 
+from vehicle_stack.bench import benchlib
 from vehicle_stack.config import Config
 from vehicle_stack.io.logs import read_log
 from vehicle_stack.stack.live import run_loop
@@ -37,7 +37,7 @@ FILLER_IDS = tuple(range(0x300, 0x340))
 RAMP = (4000, 8000, 12000, 16000, 24000, 32000, 40000, 48000, 64000)
 
 
-class TimedBus(VirtualBus):  # type: ignore[misc]
+class TimedBus(VirtualBus):
     """The stack's bus, timing each frame: bus timestamp to processed (next recv) and to
     the command it produced (send)."""
 

@@ -10,8 +10,8 @@ problem (same bounds, inputs and landing inputs, same cost):
 - ``python_loop``: a Python double loop over states and inputs, timed on the last
   ``LOOP_STAGES`` stages of the backward sweep and extrapolated linearly to all stages.
 
-Usage: ``python bench/dp_plan.py [--repeat N] [--quick]``. Targets (issue 7): at most
-0.1 s, 50 MB.
+Usage: ``python -m vehicle_stack.bench.dp_plan [--repeat N] [--quick]``. Targets (issue 7):
+at most 0.1 s, 50 MB.
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ import time
 import tracemalloc
 from typing import Any
 
-import benchlib
 import numpy as np
 
+from vehicle_stack.bench import benchlib
 from vehicle_stack.model.vehicle import VehicleParams, gravity_force, rolling_resistance
 from vehicle_stack.planning import dp
 from vehicle_stack.planning.inputs import load_inputs
@@ -192,7 +192,7 @@ def main(argv: list[str]) -> int:
     grid = res.grid
     med = statistics.median(runs)
     plain_med = statistics.median(plain_runs)
-    out = {
+    out: dict[str, Any] = {
         "figure": "dp_plan",
         "route": str(inputs.route_path.name),
         "stages": grid.n_steps + 1,

@@ -8,7 +8,7 @@ then solved by a fresh OSQP setup (same settings) and, on about 60 evenly spread
 for every method); p50 / p99 over the steps; the first input u_0 of each baseline is
 compared with the stack's.
 
-Usage: ``python bench/mpc.py [--quick]``.
+Usage: ``python -m vehicle_stack.bench.mpc [--quick]``.
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-import benchlib
 import numpy as np
 import osqp
 from scipy.optimize import minimize
 
+from vehicle_stack.bench import benchlib
 from vehicle_stack.config import Config
 from vehicle_stack.control.mpc import KN, OSQP_SETTINGS, QpData, TrackingMpc
 from vehicle_stack.io.logs import read_log
@@ -40,10 +40,10 @@ def capture(log: Path, horizon: int, max_frames: int | None) -> list[Step]:
     solve = pipeline.mpc.solve
 
     def recording(*args: Any) -> Any:
-        steps.append(tuple(np.copy(a) if isinstance(a, np.ndarray) else a for a in args))
+        steps.append(tuple(np.copy(a) if isinstance(a, np.ndarray) else a for a in args))  # type: ignore[arg-type]
         return solve(*args)
 
-    pipeline.mpc.solve = recording  # type: ignore[method-assign]
+    pipeline.mpc.solve = recording  # type: ignore[method-assign, assignment]
     for frame in itertools.islice(read_log(log), max_frames):
         pipeline.process(frame)
     return steps

@@ -1,11 +1,12 @@
 """The benchmark suite of issue 7: every figure with its baseline, in one run.
 
-Runs each script of ``bench/`` in its own process (so memory peaks and timings do not mix),
-collects their JSON, adds the machine and the library versions, and writes
-``bench/results.json``; ``table()`` renders the rows as the README's markdown table.
+Runs each benchmark of this package in its own process (``python -m
+vehicle_stack.bench.NAME``, so memory peaks and timings do not mix), collects their JSON,
+adds the machine and the library versions, and writes ``bench/results.json`` of the source
+checkout (``RESULTS``); ``table()`` renders the rows as the README's markdown table.
 
 ``vehicle-stack bench [--quick] [--only NAME,...] [--json]`` calls ``run``; also
-``python bench/suite.py [--quick]``.
+``python -m vehicle_stack.bench.suite [--quick]``.
 """
 
 from __future__ import annotations
@@ -21,9 +22,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import benchlib
+from vehicle_stack.bench import benchlib
 
-BENCH = Path(__file__).resolve().parent
+RESULTS = Path(__file__).resolve().parents[2] / "bench" / "results.json"  # of a checkout
 FIGURES = ("decode", "ekf", "mpc", "dp_plan", "replay", "live_loop", "telemetry")
 TIMEOUT_S = 900.0
 NICE = -10  # the machine is shared: the scripts run ahead of other tenants when allowed
@@ -36,7 +37,7 @@ def _raise_priority() -> None:
 
 
 def run_one(name: str, quick: bool) -> dict[str, Any]:
-    cmd = [sys.executable, str(BENCH / f"{name}.py")]
+    cmd = [sys.executable, "-m", f"vehicle_stack.bench.{name}"]
     if quick:
         cmd.append("--quick")
     t0 = time.perf_counter()
@@ -118,7 +119,7 @@ def table(result: dict[str, Any]) -> str:
 
 def main() -> None:
     args = benchlib.parser(__doc__).parse_args()
-    result = run(args.quick, out=BENCH / "results.json")
+    result = run(args.quick, out=RESULTS)
     print(table(result))
 
 

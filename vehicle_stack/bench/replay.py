@@ -12,7 +12,7 @@
 The naive one does less: no rx checks, no map matching or inclination updates, no health
 or status frames. Both MCAP files are read back and counted.
 
-Usage: ``python bench/replay.py [--quick]``.
+Usage: ``python -m vehicle_stack.bench.replay [--quick]``.
 """
 
 from __future__ import annotations
@@ -23,11 +23,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-import benchlib
 import numpy as np
 import osqp
 from filterpy.kalman import ExtendedKalmanFilter
 
+from vehicle_stack.bench import benchlib
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.dbc_loader import load_dbc
 from vehicle_stack.can.profile import load_profile
@@ -118,7 +118,7 @@ def naive(inputs: ReplayInputs, out: Path) -> dict[str, Any]:
         wall0 = time.perf_counter()
         for f in frames:
             t = f.timestamp - t0_log
-            values = db.decode_message(f.arbitration_id, f.data)
+            values: dict[str, Any] = db.decode_message(f.arbitration_id, f.data)  # type: ignore[assignment]
             if f.arbitration_id == acc_id:
                 a = float(values[p.acceleration.signal]) * p.acceleration.scale
                 ekf.on_accel(t, a, est.initial_accel_std_mps2)
