@@ -106,7 +106,7 @@ class SafetyConfig:
 
 @dataclass(frozen=True)
 class TelemetryConfig:
-    """Zenoh telemetry (DESIGN.md): peer mode, multicast scouting always off, explicit
+    """Zenoh telemetry (docs/design.md): peer mode, multicast scouting always off, explicit
     endpoints. A router or a second computer is a ``connect`` endpoint."""
 
     enabled: bool = True

@@ -1,7 +1,7 @@
 """The ``plan`` command's edge: bundled routes, input files, the plan CSV and its JSON.
 
 The planner itself (``planning/dp.py``) is pure; this module reads the route and the grade
-map, runs it, writes the plan and reports the DESIGN.md keys.
+map, runs it, writes the plan and reports the docs/design.md keys.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ def load_inputs(route: str, map_path: str | None = None) -> PlanInputs:
 def summary(
     result: dp.DPResult, baseline: dp.Profile, solve_s: float, inputs: PlanInputs
 ) -> dict[str, Any]:
-    """The ``plan`` JSON: the DESIGN.md keys first, then what else is useful."""
+    """The ``plan`` JSON: the docs/design.md keys first, then what else is useful."""
     p = result.profile
     grid = result.grid
     v = p.plan.v_ref_mps

@@ -1,6 +1,6 @@
 """The telemetry topics: one JSON schema per topic, and typed messages to JSON-able dicts.
 
-Key expressions are ``vehicle/<id>/<topic>`` (DESIGN.md). Every payload is a JSON object
+Key expressions are ``vehicle/<id>/<topic>`` (docs/design.md). Every payload is a JSON object
 with ``t`` (s, the stack's clock) and ``t_ns`` (the same in whole ns: the recorder's MCAP
 log_time). Non-finite floats become ``null`` (JSON has no NaN). Pure: no Zenoh, no files.
 

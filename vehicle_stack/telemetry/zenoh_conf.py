@@ -1,5 +1,5 @@
 """The one way the stack builds a Zenoh config: peer mode, multicast scouting off, explicit
-endpoints (DESIGN.md)."""
+endpoints (docs/design.md)."""
 
 from __future__ import annotations
 
