@@ -148,7 +148,7 @@ class Recorder:
         self._stop.set()
 
     def run(self) -> dict[str, Any]:
-        """Write until stop(); then finish the file. Returns the DESIGN exit JSON."""
+        """Write until stop(); then finish the file. Returns the exit JSON (docs/design.md)."""
         last_flush = time.monotonic()
         dirty = False
         while not self._stop.is_set():

@@ -5,7 +5,7 @@ with ``t`` (s, the stack's clock) and ``t_ns`` (the same in whole ns: the record
 log_time). Non-finite floats become ``null`` (JSON has no NaN). Pure: no Zenoh, no files.
 
 ``measurement/reference_position`` (the reference unit, evaluation only) is published
-beside the DESIGN topics so that a report can show the errors from the MCAP alone.
+beside the design topics (docs/design.md) so that a report can show the errors from the MCAP alone.
 """
 
 from __future__ import annotations
