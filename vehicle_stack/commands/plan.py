@@ -1,7 +1,7 @@
 """``vehicle-stack plan``: the energy-optimal v_ref(s) of a route, its plan CSV and JSON.
 
 The planner itself (``planning/dp.py``) is pure and ``planning/inputs.py`` reads the route
-and the grade map; this command runs it, writes the plan and reports the DESIGN.md keys.
+and the grade map; this command runs it, writes the plan and reports the docs/design.md keys.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 def summary(
     result: dp.DPResult, baseline: dp.Profile, solve_s: float, inputs: PlanInputs
 ) -> dict[str, Any]:
-    """The ``plan`` JSON: the DESIGN.md keys first, then what else is useful."""
+    """The ``plan`` JSON: the docs/design.md keys first, then what else is useful."""
     import numpy as np
 
     from vehicle_stack.planning import dp
