@@ -11,6 +11,7 @@ from pathlib import Path
 import can
 import pytest
 
+from vehicle_stack.can.bus import BusMonitor, error_classes, sysfs_link
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
@@ -20,7 +21,7 @@ from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.planning.reference import References
 from vehicle_stack.planning.route import Route
-from vehicle_stack.stack.live import BusMonitor, error_classes, open_bus, run_loop, sysfs_link
+from vehicle_stack.stack.live import open_bus, run_loop
 from vehicle_stack.stack.pipeline import Pipeline
 
 REPLAY = Path(__file__).resolve().parents[1] / "replay"

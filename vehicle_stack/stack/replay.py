@@ -15,6 +15,7 @@ from typing import Any
 import can
 import numpy as np
 
+from vehicle_stack.can.bus import BusMonitor, link_probe, send_frames
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
@@ -157,7 +158,7 @@ def run_replay(
     As fast as possible by default; ``realtime`` paces the frames at their recorded times
     (``paced``), for hardware in the loop. Either way the clock is the
     frames' own log time, so both give the same commands. ``bus``: the stack's output
-    frames (commands, status) are sent on it as they come, as live (``live.send_frames``:
+    frames (commands, status) are sent on it as they come, as live (``bus.send_frames``:
     nothing while the bus is down, failures counted; the ``bus`` block of the JSON);
     ``out_log`` writes them to a log at the end.
     ``record``: publish the stage messages through Zenoh on loopback to a recorder
@@ -175,11 +176,7 @@ def run_replay(
     publish = recorded.publisher.publish if recorded is not None else None
     pipeline = Pipeline(config, codec, inputs.grade_map, refs, publish=publish)
     sent: list[can.Message] = []
-    monitor = None
-    if bus is not None:
-        from vehicle_stack.stack.live import BusMonitor, link_probe, send_frames
-
-        monitor = BusMonitor(link=link_probe(bus))
+    monitor = BusMonitor(link=link_probe(bus)) if bus is not None else None
     first = last = None
     log_frames = read_log(inputs.log, skip_bad=skip_bad)
     frames: Iterable[can.Message] = paced(log_frames, pipeline) if realtime else log_frames
