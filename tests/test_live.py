@@ -68,7 +68,7 @@ def test_live_loop_on_a_virtual_bus_commands_and_stops_safely() -> None:
     assert len(cmds) >= 10
     assert CommandMode.TRACKING in modes
     assert modes[-1] == CommandMode.SAFE_COAST  # the stop command
-    assert result["s"].sent == len(pipeline.commands) + pipeline._status_counter
+    assert result["s"].sent == len(pipeline.commands) + pipeline.status_frames
     assert any(c.mode == CommandMode.SAFE_COAST for c in pipeline.commands[:-1])
 
 

@@ -403,7 +403,7 @@ def test_a_real_silence_is_a_gap_after_the_frames_agree() -> None:
     """All frames missing for 8 s (a paused logger): the first CLOCK_STEP_FRAMES after it
     are held back, then the clock jumps (a gap) and the estimate bridges it."""
     from vehicle_stack.io.logs import read_log
-    from vehicle_stack.stack.pipeline import CLOCK_STEP_FRAMES
+    from vehicle_stack.stack.clock import CLOCK_STEP_FRAMES
 
     frames = []
     for f in read_log(REPLAY_DIR / "paper-sim.log"):
@@ -416,6 +416,6 @@ def test_a_real_silence_is_a_gap_after_the_frames_agree() -> None:
     for f in frames:
         pipeline.process(f)
     assert pipeline.rejected["timestamp_ahead"] == CLOCK_STEP_FRAMES
-    assert pipeline.gaps == pipeline.clock_steps == 1
+    assert pipeline.frame_clock.gaps == pipeline.frame_clock.steps == 1
     summary = pipeline.ekf_errors.summary()
     assert summary["max_error_m"] < 20.0  # bridged, not dropped (8 s at 15 m/s = 120 m)

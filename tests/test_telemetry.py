@@ -394,7 +394,7 @@ def _live_loop_latency(
             if recorder == "live":
                 proc.send_signal(signal.SIGINT)
             proc.communicate(timeout=30)
-    lat = pipeline.loop_latency.take()
+    lat = pipeline.health_windows.loop_latency.take()
     return {
         **lat,
         "commands": len(pipeline.commands),

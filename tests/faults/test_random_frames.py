@@ -29,7 +29,7 @@ from vehicle_stack.can.codec import Codec
 from vehicle_stack.config import Config
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.planning.reference import References
-from vehicle_stack.stack.pipeline import MAX_TIMESTAMP
+from vehicle_stack.stack.clock import MAX_TIMESTAMP
 
 LONG = os.environ.get("VEHICLE_STACK_LONG_TESTS") == "1"
 N_CI, N_LONG = 100_000, 1_000_000

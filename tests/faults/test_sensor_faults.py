@@ -184,8 +184,8 @@ def test_clock_step_keeps_the_commands_coming() -> None:
     going backwards for a second and no command went out (the car held its last force)."""
     run = faulty("clock_steps_back_1s")
     pl = run.run.pipeline
-    assert pl.clock_steps == 1
-    from vehicle_stack.stack.pipeline import CLOCK_STEP_FRAMES
+    assert pl.frame_clock.steps == 1
+    from vehicle_stack.stack.clock import CLOCK_STEP_FRAMES
 
     assert pl.rejected["timestamp_backwards"] == CLOCK_STEP_FRAMES
     # commands are stamped on the stepped clock from then on: count them per control tick

@@ -57,10 +57,10 @@ def run_loop(
     pipeline used (so an interface stamping from boot, not the epoch, and a bogus stamp
     cannot move it)."""
     mon = monitor if monitor is not None else BusMonitor(link=link_probe(bus))
-    pipeline.bus_health = lambda: mon.snapshot(time.monotonic())
+    pipeline.health_windows.bus = lambda: mon.snapshot(time.monotonic())
     cmd = pipeline.codec.profile.command
     cmd_id = pipeline.codec.messages[cmd.message].frame_id if cmd is not None else None
-    latency = pipeline.loop_latency.add
+    latency = pipeline.health_windows.loop_latency.add
     rx_failures = 0  # in a row
     base = 0.0  # frame time minus clock() at the last used frame
     try:
@@ -98,7 +98,7 @@ def run_loop(
 
 def _publish_health_now(pipeline: Pipeline) -> None:
     """A bus state change is reported at once, not at the next 1 Hz health message."""
-    if pipeline.publish is not None and pipeline.t0_us is not None:
+    if pipeline.publish is not None and pipeline.frame_clock.t0_us is not None:
         pipeline.publish("health", pipeline.health(pipeline.clock))
 
 

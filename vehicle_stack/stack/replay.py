@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -26,7 +25,8 @@ from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import traction_energy_kwh
 from vehicle_stack.planning.reference import Plan, References
 from vehicle_stack.planning.route import Route
-from vehicle_stack.stack.pipeline import MAX_GAP_S, MAX_TIMESTAMP, Pipeline
+from vehicle_stack.stack.clock import MAX_GAP_S, FrameClock, valid_timestamp
+from vehicle_stack.stack.pipeline import Pipeline
 
 
 def manifest_path(log: Path) -> Path:
@@ -101,25 +101,25 @@ def commands_digest(frames: list[can.Message], t0_us: int, command_id: int | Non
     return h.hexdigest()
 
 
-def paced(frames: Iterable[can.Message], pipeline: Pipeline) -> Iterator[can.Message]:
+def paced(frames: Iterable[can.Message], clock: FrameClock) -> Iterator[can.Message]:
     """The frames at their log times (``--realtime``), handed on as the pipeline takes them.
 
     Written here instead of python-can's ``MessageSync``: one stamp far ahead makes that
     sleep up to its ``skip`` (60 s) and then pace nothing for the rest of the log (every
     later frame is behind the bogus one). Here a frame is waited for at most MAX_GAP_S
     past the pipeline's own clock, which only frames that pass their checks move; after a
-    clock step (a confirmed jump or step back, ``Pipeline.clock_steps``) pacing starts
+    clock step (a confirmed jump or step back, ``FrameClock.steps``) pacing starts
     again from the next frame, so a pause of the log longer than MAX_GAP_S plays as
     about MAX_GAP_S."""
     origin: tuple[float, float] | None = None  # (log time, perf_counter) of the pacing
-    steps = pipeline.clock_steps
+    steps = clock.steps
     for frame in frames:
         ts = frame.timestamp
-        if isinstance(ts, float | int) and math.isfinite(ts) and abs(ts) <= MAX_TIMESTAMP:
-            if origin is None or pipeline.clock_steps != steps:
-                origin, steps = (float(ts), time.perf_counter()), pipeline.clock_steps
-            clock = pipeline.clock_log_time()
-            target = float(ts) if clock is None else min(float(ts), clock + MAX_GAP_S)
+        if valid_timestamp(ts):
+            if origin is None or clock.steps != steps:
+                origin, steps = (float(ts), time.perf_counter()), clock.steps
+            now = clock.log_now()
+            target = float(ts) if now is None else min(float(ts), now + MAX_GAP_S)
             wait = origin[1] + (target - origin[0]) - time.perf_counter()
             if wait > 1e-4:
                 time.sleep(wait)
@@ -179,7 +179,9 @@ def run_replay(
     monitor = BusMonitor(link=link_probe(bus)) if bus is not None else None
     first = last = None
     log_frames = read_log(inputs.log, skip_bad=skip_bad)
-    frames: Iterable[can.Message] = paced(log_frames, pipeline) if realtime else log_frames
+    frames: Iterable[can.Message] = (
+        paced(log_frames, pipeline.frame_clock) if realtime else log_frames
+    )
     wall0 = time.perf_counter()
     try:
         for frame in frames:
@@ -233,9 +235,9 @@ def run_replay(
             "energy_kwh": energy,
             "modes": dict(sorted(modes.items())),
         },
-        "commands_sha256": commands_digest(sent, pipeline.t0_us or 0, cmd_id),
+        "commands_sha256": commands_digest(sent, pipeline.frame_clock.t0_us or 0, cmd_id),
         "counter_gaps": dict(sorted(pipeline.rx.counter_gaps.items())),
-        "timestamp_gaps": pipeline.gaps,
+        "timestamp_gaps": pipeline.frame_clock.gaps,
         "records_skipped": len(log_frames.skipped),
     }
     if log_frames.skipped:
