@@ -23,10 +23,8 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from vehicle_stack.can.codec import Codec
-from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
-from vehicle_stack.planning.reference import References
+from vehicle_stack.stack.build import build_pipeline
 from vehicle_stack.stack.pipeline import Pipeline
 from vehicle_stack.stack.replay import resolve_inputs
 from vehicle_stack.telemetry.schemas import key_expr
@@ -58,8 +56,7 @@ def stack_pipeline(log: Path, config: Config) -> Pipeline:
     """The stack's pipeline for a bundled drive (its profile, map and route)."""
     inputs = resolve_inputs(log, config)
     assert inputs.route is not None
-    refs = References(inputs.route, inputs.grade_map, inputs.plan)
-    return Pipeline(config, Codec(load_profile(inputs.profile)), inputs.grade_map, refs)
+    return build_pipeline(config, inputs)
 
 
 def cpu_model() -> str:

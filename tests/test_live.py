@@ -11,7 +11,7 @@ from pathlib import Path
 import can
 import pytest
 
-from vehicle_stack.can.bus import BusMonitor, error_classes, sysfs_link
+from vehicle_stack.can.bus import BusMonitor, error_classes, link_probe, sysfs_link
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
@@ -21,17 +21,21 @@ from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.planning.reference import References
 from vehicle_stack.planning.route import Route
-from vehicle_stack.stack.live import open_bus, run_loop
+from vehicle_stack.stack.live import bus_health, open_bus, run_loop
 from vehicle_stack.stack.pipeline import Pipeline
 
 REPLAY = Path(__file__).resolve().parents[1] / "replay"
 
 
-def _paper_pipeline(publish: object = None) -> tuple[Codec, Pipeline]:
+def _paper_pipeline(
+    publish: object = None, monitor: BusMonitor | None = None
+) -> tuple[Codec, Pipeline]:
     codec = Codec(load_profile("vehicle_stack"))
     gm = GradeMap.load_csv(REPLAY / "paper-sim.map.csv")
     refs = References(Route.load_csv(REPLAY / "paper-sim.route.csv"), gm)
-    return codec, Pipeline(Config(), codec, gm, refs, publish=publish)  # type: ignore[arg-type]
+    health = bus_health(monitor) if monitor is not None else None
+    pipeline = Pipeline(Config(), codec, gm, refs, publish=publish, bus_health=health)  # type: ignore[arg-type]
+    return codec, pipeline
 
 
 def test_live_loop_on_a_virtual_bus_commands_and_stops_safely() -> None:
@@ -87,9 +91,9 @@ def test_bus_down_sends_nothing_is_reported_and_recovers() -> None:
         if topic == "health":
             health.append(dict(msg))  # type: ignore[call-overload]
 
-    codec, pipeline = _paper_pipeline(publish)
     link = {"up": True}
     monitor = BusMonitor(link=lambda: link["up"], retry_s=0.3)
+    codec, pipeline = _paper_pipeline(publish, monitor)
     stack_bus = open_bus("virtual", "vs-live-down")
     peer = can.Bus(interface="virtual", channel="vs-live-down")
     stop = threading.Event()
@@ -138,11 +142,14 @@ def test_bus_down_sends_nothing_is_reported_and_recovers() -> None:
 
 def test_health_has_rates_latency_solver_and_bus() -> None:
     health: list[dict] = []
-    _, pipeline = _paper_pipeline(lambda t, m: health.append(m) if t == "health" else None)
     stack_bus = open_bus("virtual", "vs-live-health")
+    monitor = BusMonitor(link=link_probe(stack_bus))
+    _, pipeline = _paper_pipeline(lambda t, m: health.append(m) if t == "health" else None, monitor)
     peer = can.Bus(interface="virtual", channel="vs-live-health")
     stop = threading.Event()
-    loop = threading.Thread(target=run_loop, args=(stack_bus, pipeline, stop))
+    loop = threading.Thread(
+        target=run_loop, args=(stack_bus, pipeline, stop, 0.02, time.time, monitor)
+    )
     loop.start()
     frames = list(read_log(REPLAY / "paper-sim.log"))
     t0 = frames[0].timestamp

@@ -81,36 +81,33 @@ def _cmd_run(args: argparse.Namespace) -> dict[str, Any] | None:
     import threading
     import time
 
-    from vehicle_stack.can.codec import Codec
-    from vehicle_stack.can.profile import load_profile
-    from vehicle_stack.maps.grade_map import GradeMap
-    from vehicle_stack.planning.reference import Plan, References
-    from vehicle_stack.planning.route import Route
-    from vehicle_stack.stack.live import open_bus, run_loop, stop_on_signals
-    from vehicle_stack.stack.pipeline import Pipeline
+    from vehicle_stack.can.bus import BusMonitor, link_probe
+    from vehicle_stack.stack.build import build_pipeline, load_inputs
+    from vehicle_stack.stack.live import bus_health, open_bus, run_loop, stop_on_signals
     from vehicle_stack.telemetry.publisher import make_publisher
 
     config = load_config(Path(args.config) if args.config else None)
-    codec = Codec(load_profile(args.profile or config.profile))
-    grade_map = GradeMap.load_csv(Path(args.map)) if args.map else None
-    route = Route.load_csv(Path(args.route)) if args.route else None
-    plan = Plan.load_csv(Path(args.plan)) if args.plan else None
-    refs = References(route, grade_map, plan) if route is not None else None
+    inputs = load_inputs(
+        args.profile or config.profile,
+        Path(args.map) if args.map else None,
+        Path(args.route) if args.route else None,
+        Path(args.plan) if args.plan else None,
+    )
     bus = open_bus(args.interface, args.channel)
+    monitor = BusMonitor(link=link_probe(bus))
     publisher = make_publisher(config, Path(args.health_log) if args.health_log else None)
-    pipeline = Pipeline(
+    pipeline = build_pipeline(
         config,
-        codec,
-        grade_map,
-        refs,
+        inputs,
         publish=publisher.publish if publisher else None,
         history=LIVE_HISTORY,
+        bus_health=bus_health(monitor),
     )
     stop = threading.Event()
     stop_on_signals(stop)
     print(f"vehicle-stack: running on {args.interface}:{args.channel}", file=sys.stderr, flush=True)
     try:
-        stats = run_loop(bus, pipeline, stop)
+        stats = run_loop(bus, pipeline, stop, monitor=monitor)
     finally:
         bus.shutdown()
         if publisher is not None:

@@ -15,15 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from vehicle_stack.can.codec import Codec
-from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.bias import fit_linear_bias, measured_inclination, slope_error
 from vehicle_stack.estimation.preprocessing import InclinationMeter
 from vehicle_stack.io.logs import read_log
 from vehicle_stack.messages import Acceleration, ReferencePosition, WheelSpeeds
-from vehicle_stack.stack.pipeline import Pipeline
+from vehicle_stack.stack.build import StackInputs, build_pipeline
 from vehicle_stack.stack.replay import resolve_inputs
 
 
@@ -44,7 +42,6 @@ def calibrate_bias(
     inputs = resolve_inputs(log, config, map_path=map_path)
     if inputs.grade_map is None:
         raise InputError(f"{log}: no grade map (give --map, or a log with a manifest)")
-    codec = Codec(load_profile(inputs.profile))
     quiet = replace(
         config, estimator=replace(config.estimator, kind="dead_reckoning", start="known")
     )
@@ -61,7 +58,9 @@ def calibrate_bias(
             ref_t.append(m.t)
             ref_s.append(m.s_m)
 
-    pipeline = Pipeline(quiet, codec, None, None, publish=collect)
+    # the receive path only: no map, no route
+    pipeline = build_pipeline(quiet, StackInputs(inputs.codec), publish=collect)
+    codec = pipeline.codec
     for frame in read_log(inputs.log):
         pipeline.process(frame)
         if pipeline.clock > t_to_s + 5.0:

@@ -15,15 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from vehicle_stack.can.codec import Codec
-from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.experiments import output_and_runs
 from vehicle_stack.io.logs import read_log
 from vehicle_stack.messages import ReferencePosition
 from vehicle_stack.sim.export import simulate_to_log
-from vehicle_stack.stack.pipeline import Pipeline
+from vehicle_stack.stack.build import StackInputs, build_pipeline
 from vehicle_stack.stack.replay import resolve_inputs
 
 NAME = "global-start"
@@ -63,8 +61,8 @@ def drive(log: Path, entry_s: float, config: Config) -> dict[str, Any]:
         if isinstance(m, ReferencePosition):
             refs.append(m)
 
-    codec = Codec(load_profile(inputs.profile))
-    pipeline = Pipeline(config, codec, inputs.grade_map, None, publish=collect)
+    # estimation only (no route: no control)
+    pipeline = build_pipeline(config, StackInputs(inputs.codec, inputs.grade_map), publish=collect)
     errors = pipeline.ekf_errors.errors
     trace: list[tuple[float, float, bool]] = []  # s_ref, error, located
     t0 = None

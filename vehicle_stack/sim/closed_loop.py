@@ -43,7 +43,7 @@ from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import CommandMode, Estimate
 from vehicle_stack.model.vehicle import traction_energy_kwh
 from vehicle_stack.planning import dp
-from vehicle_stack.planning.reference import Plan, References
+from vehicle_stack.planning.reference import Plan
 from vehicle_stack.planning.route import Route
 from vehicle_stack.sim.faults import Delivery, Fault, FaultInjector
 from vehicle_stack.sim.plant import grade_lookup, plant_step
@@ -57,7 +57,8 @@ from vehicle_stack.sim.scenarios import (
     survey_map,
 )
 from vehicle_stack.sim.sensors import accelerometer, wheel_speeds
-from vehicle_stack.stack.pipeline import Pipeline
+from vehicle_stack.stack.build import StackInputs, build_pipeline
+from vehicle_stack.stack.pipeline import Pipeline, PositionSource
 
 Array = npt.NDArray[np.float64]
 POSITION_SOURCES = ("estimate", "truth", "dead_reckoning")
@@ -106,45 +107,6 @@ def plan_for(scenario: Scenario, gamma: float) -> Plan:
     return dp.plan_route(scenario.route, gamma, scenario.vehicle, gm).plan
 
 
-class _PositionOverride:
-    """Stands in for the pipeline's estimator; replaces the position only while the
-    controller asks (``active``), everything else goes to the real estimator."""
-
-    def __init__(self, estimator: Estimator, source: str, truth: _TruthClock, offset_m: float):
-        self._est = estimator
-        self._source = source
-        self._truth = truth
-        self._offset = offset_m
-        self.active = False
-
-    def estimate(self, t: float) -> Estimate:
-        e = self._est.estimate(t)
-        if not self.active:
-            return e
-        if self._source == "truth":
-            s, v = self._truth.at(t)
-            return replace(e, s_m=s + self._offset, v_mps=v)
-        if self._source == "dead_reckoning":
-            dr = self._est.dead_reckoning
-            if dr.t is None:
-                return e
-            return replace(e, s_m=dr.position_at(t) + self._offset, v_mps=dr.v_mps)
-        return replace(e, s_m=e.s_m + self._offset)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._est, name)
-
-
-class _OverridePipeline(Pipeline):
-    def _control(self, t: float) -> can.Message:
-        override: _PositionOverride = self.estimator  # type: ignore[assignment]
-        override.active = True
-        try:
-            return super()._control(t)
-        finally:
-            override.active = False
-
-
 @dataclass
 class _TruthClock:
     """The plant state in the stack's clock (seconds since its first frame)."""
@@ -157,6 +119,27 @@ class _TruthClock:
     def at(self, t: float) -> tuple[float, float]:
         dt = t + self.offset_s - self.t_plant
         return self.s + self.v * dt, self.v
+
+
+def controller_position(source: str, truth: _TruthClock, offset_m: float) -> PositionSource | None:
+    """The controller's position (the pipeline's ``position_source``): the estimate
+    (None: the stack's own), the truth or dead reckoning, shifted by ``offset_m``."""
+    if source == "estimate" and offset_m == 0.0:
+        return None
+
+    def position(est: Estimator, t: float) -> Estimate:
+        e = est.estimate(t)
+        if source == "truth":
+            s, v = truth.at(t)
+            return replace(e, s_m=s + offset_m, v_mps=v)
+        if source == "dead_reckoning":
+            dr = est.dead_reckoning
+            if dr.t is None:
+                return e
+            return replace(e, s_m=dr.position_at(t) + offset_m, v_mps=dr.v_mps)
+        return replace(e, s_m=e.s_m + offset_m)
+
+    return position
 
 
 @dataclass
@@ -214,8 +197,6 @@ def run_closed_loop(
     if route is None:
         raise InputError(f"scenario {scenario.name!r} has no route")
     p = scenario.vehicle
-    codec = Codec(load_profile("vehicle_stack"))
-    refs = References(route, scenario.prior_map, plan)
     s0 = float(route.s_m[0]) if s_start is None else float(s_start)
     s_stop = float(route.s_m[-1]) if s_end is None else float(s_end)
     if s0 != config.estimator.s0_m:
@@ -225,13 +206,14 @@ def run_closed_loop(
         dropout = Fault("wheel_dropout", drop_wheels[0], drop_wheels[1])
         faults = FaultInjector((*(faults.faults if faults else ()), dropout))
     inject = faults or FaultInjector(())
-    pipeline: Pipeline
-    if position == "estimate" and offset_m == 0.0:
-        pipeline = Pipeline(config, codec, scenario.prior_map, refs, publish)
-    else:
-        pipeline = _OverridePipeline(config, codec, scenario.prior_map, refs, publish)
-        override = _PositionOverride(pipeline.estimator, position, truth_clock, offset_m)
-        pipeline.estimator = override  # type: ignore[assignment]
+    pipeline = build_pipeline(
+        config,
+        StackInputs(Codec(load_profile("vehicle_stack")), scenario.prior_map, route, plan),
+        publish=publish,
+        position_source=controller_position(position, truth_clock, offset_m),
+    )
+    codec, refs = pipeline.codec, pipeline.references
+    assert refs is not None
 
     cmd_profile = codec.profile.command
     assert cmd_profile is not None

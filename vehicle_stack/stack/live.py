@@ -42,6 +42,12 @@ def open_bus(interface: str, channel: str, **kwargs: Any) -> can.BusABC:
         raise InputError(f"cannot open CAN bus {interface}:{channel}: {exc}") from None
 
 
+def bus_health(mon: BusMonitor) -> Callable[[], dict[str, object]]:
+    """The ``bus`` block of the health message, on the monitor's monotonic clock (the
+    pipeline's ``bus_health``)."""
+    return lambda: mon.snapshot(time.monotonic())
+
+
 def run_loop(
     bus: can.BusABC,
     pipeline: Pipeline,
@@ -51,13 +57,13 @@ def run_loop(
     monitor: BusMonitor | None = None,
 ) -> BusMonitor:
     """Receive, process, send until ``stop`` is set; then send the safe command (also
-    when anything escapes the loop). The bus monitor runs on the monotonic clock (an NTP
-    step cannot hold the bus down or stop the link checks). With no frame the control
-    ticks run on ``clock`` in the frames' own time base: the offset of the last frame the
-    pipeline used (so an interface stamping from boot, not the epoch, and a bogus stamp
-    cannot move it)."""
+    when anything escapes the loop). ``monitor``: the bus's, whose ``bus_health`` the
+    pipeline was built with (a new one when None: the health then has no bus block); it
+    runs on the monotonic clock (an NTP step cannot hold the bus down or stop the link
+    checks). With no frame the control ticks run on ``clock`` in the frames' own time
+    base: the offset of the last frame the pipeline used (so an interface stamping from
+    boot, not the epoch, and a bogus stamp cannot move it)."""
     mon = monitor if monitor is not None else BusMonitor(link=link_probe(bus))
-    pipeline.health_windows.bus = lambda: mon.snapshot(time.monotonic())
     cmd = pipeline.codec.profile.command
     cmd_id = pipeline.codec.messages[cmd.message].frame_id if cmd is not None else None
     latency = pipeline.health_windows.loop_latency.add

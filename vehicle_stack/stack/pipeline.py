@@ -2,7 +2,7 @@
 
 One thread of control. Frames are handled in timestamp order and the frame's own
 timestamp is the clock (kernel rx time live, log time in replay: ``stack/clock.py``); the
-same object runs live, in replay and in the closed loop.
+same object runs live, in replay and in the closed loop, built by ``stack/build.py``.
 Every frame ends up used or rejected with a reason. The evaluation against the reference
 unit is ``stack/evaluation.py``, the health message ``telemetry/health.py``.
 """
@@ -27,6 +27,7 @@ from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import (
     Acceleration,
     CommandMode,
+    Estimate,
     ForceCommand,
     ReferencePosition,
     StackState,
@@ -44,6 +45,10 @@ from vehicle_stack.telemetry.health import (
     reference_message,
 )
 
+# the position the controller is given at t: the estimator's (``Estimator.estimate``), or
+# an experiment's stand-in for it (the closed loop's truth, dead reckoning, an offset)
+PositionSource = Callable[[Estimator, float], Estimate]
+
 
 class Pipeline:
     def __init__(
@@ -54,13 +59,19 @@ class Pipeline:
         references: References | None,
         publish: Callable[[str, object], None] | None = None,
         history: int | None = None,
+        position_source: PositionSource | None = None,
+        bus_health: Callable[[], dict[str, object]] | None = None,
     ) -> None:
         """``history``: keep the last this many commands, solve times and reference
-        errors (a live run of days); None keeps all (a replay's metrics need them)."""
+        errors (a live run of days); None keeps all (a replay's metrics need them).
+        ``position_source``: the controller's position (only that: the status frames,
+        health and evaluation keep the estimator's). ``bus_health``: the bus block of
+        the health message (live)."""
         self.config = config
         self.codec = codec
         self.references = references
         self.publish = publish
+        self._position = position_source or Estimator.estimate
         self.rx = RxChecks()
         self.estimator = Estimator(
             config.estimator,
@@ -75,7 +86,7 @@ class Pipeline:
         self.safety = SafetyGate(config.vehicle, config.safety, mpc.ts_s)
         self.monitor = InputMonitor(config.monitor)
         self.frame_clock = FrameClock()
-        self.health_windows = HealthWindows()
+        self.health_windows = HealthWindows(bus_health)
         self.next_control: float | None = None
         self.next_status: float | None = None
         self.last_wheel_t = -math.inf
@@ -195,7 +206,7 @@ class Pipeline:
     def _control(self, t: float) -> can.Message:
         assert self.references is not None and self._cmd is not None
         cfg = self.config.mpc
-        est = self.estimator.estimate(t)
+        est = self._position(self.estimator, t)
         s, v = est.s_m, est.v_mps
         preview = self.references.preview(s, v, cfg.horizon, cfg.ts_s, cfg.min_preview_speed_mps)
         start = time.perf_counter_ns()

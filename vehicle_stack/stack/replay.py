@@ -15,18 +15,13 @@ import can
 import numpy as np
 
 from vehicle_stack.can.bus import BusMonitor, link_probe, send_frames
-from vehicle_stack.can.codec import Codec
-from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.io.logs import log_stem, read_log, write_log
-from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import traction_energy_kwh
-from vehicle_stack.planning.reference import Plan, References
-from vehicle_stack.planning.route import Route
+from vehicle_stack.stack.build import StackInputs, build_pipeline, load_inputs
 from vehicle_stack.stack.clock import MAX_GAP_S, FrameClock, valid_timestamp
-from vehicle_stack.stack.pipeline import Pipeline
 
 
 def manifest_path(log: Path) -> Path:
@@ -48,13 +43,12 @@ def read_manifest(log: Path) -> dict[str, Any]:
     return data
 
 
-@dataclass(frozen=True)
-class ReplayInputs:
+@dataclass(frozen=True, kw_only=True)
+class ReplayInputs(StackInputs):
+    """The stack's inputs for a log, and the log."""
+
     log: Path
-    profile: str
-    grade_map: GradeMap | None
-    route: Route | None
-    plan: Plan | None
+    profile: str  # as given (a name or a path)
     files: dict[str, str | None]  # where map, route and plan came from (None: not given)
 
 
@@ -77,12 +71,15 @@ def resolve_inputs(
     map_path = map_path or from_manifest("map")
     route_path = route_path or from_manifest("route")
     plan_path = plan_path or from_manifest("plan")
+    profile = profile or str(manifest.get("profile", config.profile))
+    inputs = load_inputs(profile, map_path, route_path, plan_path)
     return ReplayInputs(
+        codec=inputs.codec,
+        profile=profile,
+        grade_map=inputs.grade_map,
+        route=inputs.route,
+        plan=inputs.plan,
         log=log,
-        profile=profile or str(manifest.get("profile", config.profile)),
-        grade_map=GradeMap.load_csv(map_path) if map_path else None,
-        route=Route.load_csv(route_path) if route_path else None,
-        plan=Plan.load_csv(plan_path) if plan_path else None,
         files={
             "map": str(map_path) if map_path else None,
             "route": str(route_path) if route_path else None,
@@ -164,17 +161,14 @@ def run_replay(
     ``record``: publish the stage messages through Zenoh on loopback to a recorder
     process writing this MCAP (``mcap`` key of the JSON). ``progress(frames)`` is called
     every 10,000 frames."""
-    codec = Codec(load_profile(inputs.profile))
-    refs = None
-    if inputs.route is not None:
-        refs = References(inputs.route, inputs.grade_map, inputs.plan)
     recorded = None
     if record is not None:
         from vehicle_stack.telemetry.session import RecordedRun
 
         recorded = RecordedRun(record, config.vehicle_id, config.telemetry)
     publish = recorded.publisher.publish if recorded is not None else None
-    pipeline = Pipeline(config, codec, inputs.grade_map, refs, publish=publish)
+    pipeline = build_pipeline(config, inputs, publish=publish)
+    codec = pipeline.codec
     sent: list[can.Message] = []
     monitor = BusMonitor(link=link_probe(bus)) if bus is not None else None
     first = last = None
