@@ -49,7 +49,7 @@ class Step(enum.Enum):
     JUMP = "jump"  # the clock jumped ahead to the frame (a gap)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Decision:
     verdict: Verdict
     t: float = math.nan  # the frame's time, s since the first frame (NaN: bad timestamp)
