@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -15,17 +14,14 @@ from typing import Any
 import can
 import numpy as np
 
-from vehicle_stack.can.codec import Codec
-from vehicle_stack.can.profile import load_profile
+from vehicle_stack.can.bus import BusMonitor, link_probe, send_frames
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.io.logs import log_stem, read_log, write_log
-from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import traction_energy_kwh
-from vehicle_stack.planning.reference import Plan, References
-from vehicle_stack.planning.route import Route
-from vehicle_stack.stack.pipeline import MAX_GAP_S, MAX_TIMESTAMP, Pipeline
+from vehicle_stack.stack.build import StackInputs, build_pipeline, load_inputs
+from vehicle_stack.stack.clock import MAX_GAP_S, FrameClock, valid_timestamp
 
 
 def manifest_path(log: Path) -> Path:
@@ -47,13 +43,12 @@ def read_manifest(log: Path) -> dict[str, Any]:
     return data
 
 
-@dataclass(frozen=True)
-class ReplayInputs:
+@dataclass(frozen=True, kw_only=True)
+class ReplayInputs(StackInputs):
+    """The stack's inputs for a log, and the log."""
+
     log: Path
-    profile: str
-    grade_map: GradeMap | None
-    route: Route | None
-    plan: Plan | None
+    profile: str  # as given (a name or a path)
     files: dict[str, str | None]  # where map, route and plan came from (None: not given)
 
 
@@ -76,12 +71,15 @@ def resolve_inputs(
     map_path = map_path or from_manifest("map")
     route_path = route_path or from_manifest("route")
     plan_path = plan_path or from_manifest("plan")
+    profile = profile or str(manifest.get("profile", config.profile))
+    inputs = load_inputs(profile, map_path, route_path, plan_path)
     return ReplayInputs(
+        codec=inputs.codec,
+        profile=profile,
+        grade_map=inputs.grade_map,
+        route=inputs.route,
+        plan=inputs.plan,
         log=log,
-        profile=profile or str(manifest.get("profile", config.profile)),
-        grade_map=GradeMap.load_csv(map_path) if map_path else None,
-        route=Route.load_csv(route_path) if route_path else None,
-        plan=Plan.load_csv(plan_path) if plan_path else None,
         files={
             "map": str(map_path) if map_path else None,
             "route": str(route_path) if route_path else None,
@@ -100,25 +98,25 @@ def commands_digest(frames: list[can.Message], t0_us: int, command_id: int | Non
     return h.hexdigest()
 
 
-def paced(frames: Iterable[can.Message], pipeline: Pipeline) -> Iterator[can.Message]:
+def paced(frames: Iterable[can.Message], clock: FrameClock) -> Iterator[can.Message]:
     """The frames at their log times (``--realtime``), handed on as the pipeline takes them.
 
     Written here instead of python-can's ``MessageSync``: one stamp far ahead makes that
     sleep up to its ``skip`` (60 s) and then pace nothing for the rest of the log (every
     later frame is behind the bogus one). Here a frame is waited for at most MAX_GAP_S
     past the pipeline's own clock, which only frames that pass their checks move; after a
-    clock step (a confirmed jump or step back, ``Pipeline.clock_steps``) pacing starts
+    clock step (a confirmed jump or step back, ``FrameClock.steps``) pacing starts
     again from the next frame, so a pause of the log longer than MAX_GAP_S plays as
     about MAX_GAP_S."""
     origin: tuple[float, float] | None = None  # (log time, perf_counter) of the pacing
-    steps = pipeline.clock_steps
+    steps = clock.steps
     for frame in frames:
         ts = frame.timestamp
-        if isinstance(ts, float | int) and math.isfinite(ts) and abs(ts) <= MAX_TIMESTAMP:
-            if origin is None or pipeline.clock_steps != steps:
-                origin, steps = (float(ts), time.perf_counter()), pipeline.clock_steps
-            clock = pipeline.clock_log_time()
-            target = float(ts) if clock is None else min(float(ts), clock + MAX_GAP_S)
+        if valid_timestamp(ts):
+            if origin is None or clock.steps != steps:
+                origin, steps = (float(ts), time.perf_counter()), clock.steps
+            now = clock.log_now()
+            target = float(ts) if now is None else min(float(ts), now + MAX_GAP_S)
             wait = origin[1] + (target - origin[0]) - time.perf_counter()
             if wait > 1e-4:
                 time.sleep(wait)
@@ -157,32 +155,27 @@ def run_replay(
     As fast as possible by default; ``realtime`` paces the frames at their recorded times
     (``paced``), for hardware in the loop. Either way the clock is the
     frames' own log time, so both give the same commands. ``bus``: the stack's output
-    frames (commands, status) are sent on it as they come, as live (``live.send_frames``:
+    frames (commands, status) are sent on it as they come, as live (``bus.send_frames``:
     nothing while the bus is down, failures counted; the ``bus`` block of the JSON);
     ``out_log`` writes them to a log at the end.
     ``record``: publish the stage messages through Zenoh on loopback to a recorder
     process writing this MCAP (``mcap`` key of the JSON). ``progress(frames)`` is called
     every 10,000 frames."""
-    codec = Codec(load_profile(inputs.profile))
-    refs = None
-    if inputs.route is not None:
-        refs = References(inputs.route, inputs.grade_map, inputs.plan)
     recorded = None
     if record is not None:
         from vehicle_stack.telemetry.session import RecordedRun
 
         recorded = RecordedRun(record, config.vehicle_id, config.telemetry)
     publish = recorded.publisher.publish if recorded is not None else None
-    pipeline = Pipeline(config, codec, inputs.grade_map, refs, publish=publish)
+    pipeline = build_pipeline(config, inputs, publish=publish)
+    codec = pipeline.codec
     sent: list[can.Message] = []
-    monitor = None
-    if bus is not None:
-        from vehicle_stack.stack.live import BusMonitor, link_probe, send_frames
-
-        monitor = BusMonitor(link=link_probe(bus))
+    monitor = BusMonitor(link=link_probe(bus)) if bus is not None else None
     first = last = None
     log_frames = read_log(inputs.log, skip_bad=skip_bad)
-    frames: Iterable[can.Message] = paced(log_frames, pipeline) if realtime else log_frames
+    frames: Iterable[can.Message] = (
+        paced(log_frames, pipeline.frame_clock) if realtime else log_frames
+    )
     wall0 = time.perf_counter()
     try:
         for frame in frames:
@@ -236,9 +229,9 @@ def run_replay(
             "energy_kwh": energy,
             "modes": dict(sorted(modes.items())),
         },
-        "commands_sha256": commands_digest(sent, pipeline.t0_us or 0, cmd_id),
+        "commands_sha256": commands_digest(sent, pipeline.frame_clock.t0_us or 0, cmd_id),
         "counter_gaps": dict(sorted(pipeline.rx.counter_gaps.items())),
-        "timestamp_gaps": pipeline.gaps,
+        "timestamp_gaps": pipeline.frame_clock.gaps,
         "records_skipped": len(log_frames.skipped),
     }
     if log_frames.skipped:
