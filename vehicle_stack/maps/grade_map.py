@@ -13,11 +13,9 @@ altitude) or from an altitude profile, stores it as a small CSV file
 from __future__ import annotations
 
 import bisect
-import csv
 import math
 import os
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple, overload
@@ -27,6 +25,7 @@ import numpy.typing as npt
 from scipy.signal import savgol_filter
 
 from vehicle_stack.errors import InputError
+from vehicle_stack.io.csvio import MAP_WORDING, read_table
 
 FloatArray = npt.NDArray[np.float64]
 PathLike = str | os.PathLike[str]
@@ -294,26 +293,19 @@ class GradeMap:
         non-uniform but must be strictly increasing.  Blank lines and lines starting with
         ``#`` are skipped.  Errors raise :class:`InputError` naming the file and the line.
         """
-        table = _read_csv(path)
-        s = table.column("s_m", allow_blank=False)
-        z = table.column("altitude_m", allow_blank=False)
+        table = read_table(path, MAP_WORDING)
+        s = table.column("s_m")
+        z = table.column("altitude_m")
         if len(s) < 2:
             raise InputError(f"{path}: needs at least 2 data rows, got {len(s)}")
-        bad = np.flatnonzero(np.diff(s) <= 0.0)
-        if bad.size:
-            i = int(bad[0]) + 1
-            raise InputError(
-                f"{path}:{table.lines[i]}: s_m must be strictly increasing "
-                f"({float(s[i])} after {float(s[i - 1])})"
-            )
+        table.check_increasing(s, "s_m")
         if table.has("grade"):
-            p = table.column("grade", allow_blank=False)
+            p = table.column("grade")
             bad = np.flatnonzero(np.abs(p) >= 1.0)
             if bad.size:
                 i = int(bad[0])
                 raise InputError(
-                    f"{path}:{table.lines[i]}: |grade| must be < 1 (sine of the slope), "
-                    f"got {p[i]!r}"
+                    f"{table.at(i)}: |grade| must be < 1 (sine of the slope), got {p[i]!r}"
                 )
         else:
             p = np.gradient(z, s)
@@ -343,7 +335,7 @@ def load_track(path: PathLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     if _is_gpx(p):
         lat, lon, alt = _load_gpx(p)
     else:
-        table = _read_csv(p)
+        table = read_table(p, MAP_WORDING)
         lat = table.column(table.find(_LAT_NAMES, "latitude"), allow_blank=True)
         lon = table.column(table.find(_LON_NAMES, "longitude"), allow_blank=True)
         alt = table.column(table.find(_ALT_NAMES, "altitude"), allow_blank=True)
@@ -555,15 +547,15 @@ def build_map_report(
     """
     p = Path(path)
     if not _is_gpx(p):
-        table = _read_csv(p)
+        table = read_table(p, MAP_WORDING)
         if table.has("s_m") and table.has("altitude_m"):
             as_is = TrackReport(
                 len(table.rows), 0, 0, len(table.rows), 0, False, len(table.rows), 0
             )
             if table.has("grade"):
                 return GradeMap.load_csv(p), as_is
-            s = table.column("s_m", allow_blank=False)
-            z = table.column("altitude_m", allow_blank=False)
+            s = table.column("s_m")
+            z = table.column("altitude_m")
             try:
                 gm = GradeMap.from_altitude(s, z, spacing_m=spacing_m, smoothing_m=smoothing_m)
             except InputError as exc:
@@ -921,7 +913,7 @@ def _is_gpx(path: Path) -> bool:
         with path.open("rb") as f:
             head = f.read(256).lstrip(b"\xef\xbb\xbf \t\r\n")
     except OSError:
-        return False  # _read_csv reports the error
+        return False  # read_table reports the error
     return head.startswith(b"<")
 
 
@@ -969,81 +961,3 @@ def _load_gpx(path: Path) -> tuple[FloatArray, FloatArray, FloatArray]:
                         ) from None
                 break
     return lat, lon, alt
-
-
-@dataclass(frozen=True)
-class _CsvTable:
-    """Rows of a CSV file with its header, keeping the line number of each row."""
-
-    path: str
-    header: list[str]
-    rows: list[list[str]]
-    lines: list[int]
-
-    def has(self, name: str) -> bool:
-        return name in self.header
-
-    def find(self, names: Sequence[str], what: str) -> str:
-        for name in names:
-            if name in self.header:
-                return name
-        raise InputError(
-            f"{self.path}: no {what} column (expected one of {', '.join(names)}; "
-            f"header: {','.join(self.header)})"
-        )
-
-    def column(self, name: str, *, allow_blank: bool) -> FloatArray:
-        if name not in self.header:
-            raise InputError(
-                f"{self.path}: missing column {name!r} (header: {','.join(self.header)})"
-            )
-        j = self.header.index(name)
-        out = np.empty(len(self.rows))
-        for i, (row, line) in enumerate(zip(self.rows, self.lines, strict=True)):
-            text = row[j].strip() if j < len(row) else ""
-            if not text:
-                if allow_blank:
-                    out[i] = np.nan
-                    continue
-                raise InputError(f"{self.path}:{line}: empty value in column {name!r}")
-            try:
-                value = float(text)
-            except ValueError:
-                raise InputError(
-                    f"{self.path}:{line}: column {name!r}: {text!r} is not a number"
-                ) from None
-            if not allow_blank and not math.isfinite(value):
-                raise InputError(f"{self.path}:{line}: column {name!r}: non-finite value {text}")
-            out[i] = value
-        return out
-
-
-def _read_csv(path: PathLike) -> _CsvTable:
-    name = str(path)
-    try:
-        with open(path, newline="", encoding="utf-8-sig") as f:
-            reader = csv.reader(f)
-            header: list[str] | None = None
-            rows: list[list[str]] = []
-            lines: list[int] = []
-            for row in reader:
-                if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
-                    continue
-                if header is None:
-                    header = [c.strip().lower() for c in row]
-                    continue
-                rows.append(row)
-                lines.append(reader.line_num)
-    except FileNotFoundError:
-        raise InputError(f"{name}: file not found") from None
-    except IsADirectoryError:
-        raise InputError(f"{name}: is a directory, not a CSV file") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{name}: not a text CSV file (not UTF-8)") from None
-    except csv.Error as exc:
-        raise InputError(f"{name}:{reader.line_num}: not a valid CSV file ({exc})") from None
-    except OSError as exc:
-        raise InputError(f"{name}: cannot read ({exc.strerror or exc})") from None
-    if header is None:
-        raise InputError(f"{name}: empty file (no header line)")
-    return _CsvTable(name, header, rows, lines)

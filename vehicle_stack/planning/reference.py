@@ -35,13 +35,13 @@ class Plan:
 
     @classmethod
     def load_csv(cls, path: Path) -> Plan:
-        cols = read_columns(path, ("s_m", "v_ref_mps"), ("u_N", "t_s"))
+        cols = read_columns(path, ("s_m", "v_ref_mps"), ("u_n", "t_s"))
         check_increasing(path, cols["s_m"])
         n = cols["s_m"].size
         return cls(
             cols["s_m"],
             cols["v_ref_mps"],
-            cols.get("u_N", np.zeros(n)),
+            cols.get("u_n", np.zeros(n)),
             cols.get("t_s", np.zeros(n)),
         )
 
