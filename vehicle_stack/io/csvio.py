@@ -73,7 +73,7 @@ TABLE_WORDING = Wording(
     unreadable="{path}: cannot read as CSV: {exc}",
     invalid="{at}: not a valid CSV file ({exc})",
     empty="{path}: empty file",
-    missing_column="{path}: line 1: missing column {column!r} (header: {header_as_written})",
+    missing_column="{at}: missing column {column!r} (header: {header_as_written})",
     empty_value="{at}: bad value in column {column!r}",
     not_a_number="{at}: bad value in column {column!r}",
     non_finite="{at}: non-finite value in column {column!r}",
@@ -230,9 +230,3 @@ def write_columns(path: PathLike, columns: dict[str, npt.ArrayLike], fmt: dict[s
         for row in zip(*(arrays[n] for n in names), strict=True):
             f.write(",".join(format(x, fmt.get(n, ".6f")) for n, x in zip(names, row, strict=True)))
             f.write("\n")
-
-
-def check_increasing(path: Path, s: npt.NDArray[np.float64], name: str = "s_m") -> None:
-    bad = np.flatnonzero(np.diff(s) <= 0)
-    if bad.size:
-        raise InputError(f"{path}: line {bad[0] + 3}: {name} does not increase")

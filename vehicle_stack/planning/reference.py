@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from vehicle_stack.io.csvio import check_increasing, read_columns, write_columns
+from vehicle_stack.io.csvio import TABLE_WORDING, read_table, write_columns
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.planning.route import Route
 
@@ -35,8 +35,9 @@ class Plan:
 
     @classmethod
     def load_csv(cls, path: Path) -> Plan:
-        cols = read_columns(path, ("s_m", "v_ref_mps"), ("u_n", "t_s"))
-        check_increasing(path, cols["s_m"])
+        table = read_table(path, TABLE_WORDING)
+        cols = table.select(("s_m", "v_ref_mps"), ("u_n", "t_s"))
+        table.check_increasing(cols["s_m"], "s_m")
         n = cols["s_m"].size
         return cls(
             cols["s_m"],

@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vehicle_stack.errors import InputError
-from vehicle_stack.io.csvio import check_increasing, read_columns, write_columns
+from vehicle_stack.io.csvio import TABLE_WORDING, read_table, write_columns
 
 Array = npt.NDArray[np.float64]
 
@@ -69,8 +69,9 @@ class Route:
 
     @classmethod
     def load_csv(cls, path: Path) -> Route:
-        cols = read_columns(path, ("s_m", "v_max_mps"), ("v_min_mps", "grade"))
-        check_increasing(path, cols["s_m"])
+        table = read_table(path, TABLE_WORDING)
+        cols = table.select(("s_m", "v_max_mps"), ("v_min_mps", "grade"))
+        table.check_increasing(cols["s_m"], "s_m")
         v_max = cols["v_max_mps"]
         v_min = cols.get("v_min_mps", 0.5 * v_max)
         try:

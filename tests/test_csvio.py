@@ -1,0 +1,57 @@
+"""Errors of the one CSV reader name the real line of the file, blank lines and comments
+counted, for every kind of file (vehicle_stack.io.csvio)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from vehicle_stack.errors import InputError
+from vehicle_stack.io.csvio import MAP_WORDING, TABLE_WORDING, read_table
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.planning.reference import Plan
+from vehicle_stack.planning.route import Route
+
+# the bad s_m (5 after 10) is on line 6
+ROUTE = "# a route\ns_m,v_max_mps\n0,10\n\n10,5\n5,5\n"
+MAP = "# a map\ns_m,altitude_m,grade\n0,1,0\n\n10,1,0\n5,1,0\n"
+PLAN = "s_m,v_ref_mps\n\n0,1\n# a comment\n10,2\n5,2\n"
+
+
+def test_route_names_the_real_line_of_a_decreasing_s(tmp_path: Path) -> None:
+    path = tmp_path / "route.csv"
+    path.write_text(ROUTE)
+    with pytest.raises(InputError, match=r"route\.csv: line 6: s_m does not increase$"):
+        Route.load_csv(path)
+
+
+def test_plan_names_the_real_line_of_a_decreasing_s(tmp_path: Path) -> None:
+    path = tmp_path / "plan.csv"
+    path.write_text(PLAN)
+    with pytest.raises(InputError, match=r"plan\.csv: line 6: s_m does not increase$"):
+        Plan.load_csv(path)
+
+
+def test_grade_map_names_the_real_line_of_a_decreasing_s(tmp_path: Path) -> None:
+    path = tmp_path / "map.csv"
+    path.write_text(MAP)
+    with pytest.raises(InputError, match=r"map\.csv:6: s_m must be strictly increasing"):
+        GradeMap.load_csv(path)
+
+
+def test_missing_column_names_the_header_line(tmp_path: Path) -> None:
+    path = tmp_path / "route.csv"
+    path.write_text("\n# no v_max\ns_m\n0\n1\n")
+    with pytest.raises(InputError, match=r"route\.csv: line 3: missing column 'v_max_mps'"):
+        Route.load_csv(path)
+
+
+@pytest.mark.parametrize(("wording", "where"), [(MAP_WORDING, ":5:"), (TABLE_WORDING, ": line 5:")])
+def test_bad_cell_names_its_line_in_either_wording(tmp_path: Path, wording, where) -> None:
+    path = tmp_path / "t.csv"
+    path.write_text("a,b\n1,2\n\n# x\n3,abc\n")
+    table = read_table(path, wording)
+    assert table.lines == [2, 5]
+    with pytest.raises(InputError, match=f"t\\.csv{where}"):
+        table.columns(("a", "b"))
