@@ -25,6 +25,7 @@ from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.estimation.ekf import EkfNoise, GradeMapEKF
 from vehicle_stack.io.logs import read_log
+from vehicle_stack.io.map_files import load_grade_map
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import G
 
@@ -92,7 +93,7 @@ def filterpy_run(gm: GradeMap, noise: EkfNoise, a: np.ndarray, v: np.ndarray) ->
 def main() -> None:
     args = benchlib.parser(__doc__).parse_args()
     a, v = samples(2000 if args.quick else 100_000)
-    gm = GradeMap.load_csv(benchlib.REPLAY / "paper-sim.map.csv")
+    gm = load_grade_map(benchlib.REPLAY / "paper-sim.map.csv")
     noise = EkfNoise()
     paper = GradeMapEKF(gm, noise, 0.0, 0.0, False, False, False, gate=np.inf)
     t_stack, st_stack = stack_run(paper, a, v)

@@ -26,9 +26,9 @@ from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.cli import main
 from vehicle_stack.config import Config
-from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_route
 from vehicle_stack.planning.reference import References
-from vehicle_stack.planning.route import Route
 from vehicle_stack.sim.run import Truth, drive
 from vehicle_stack.sim.scenarios import Scenario, build_scenario
 from vehicle_stack.stack.pipeline import Pipeline
@@ -110,8 +110,8 @@ def codec() -> Codec:
 @pytest.fixture(scope="session")
 def paper_references() -> References:
     """References as replay.py builds them for the bundled paper-sim drive."""
-    route = Route.load_csv(REPLAY_DIR / "paper-sim.route.csv")
-    grade_map = GradeMap.load_csv(REPLAY_DIR / "paper-sim.map.csv")
+    route = load_route(REPLAY_DIR / "paper-sim.route.csv")
+    grade_map = load_grade_map(REPLAY_DIR / "paper-sim.map.csv")
     return References(route, grade_map, None)
 
 

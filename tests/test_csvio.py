@@ -9,9 +9,8 @@ import pytest
 
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.csvio import MAP_WORDING, TABLE_WORDING, read_table
-from vehicle_stack.maps.grade_map import GradeMap
-from vehicle_stack.planning.reference import Plan
-from vehicle_stack.planning.route import Route
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_plan, load_route
 
 # the bad s_m (5 after 10) is on line 6
 ROUTE = "# a route\ns_m,v_max_mps\n0,10\n\n10,5\n5,5\n"
@@ -23,28 +22,28 @@ def test_route_names_the_real_line_of_a_decreasing_s(tmp_path: Path) -> None:
     path = tmp_path / "route.csv"
     path.write_text(ROUTE)
     with pytest.raises(InputError, match=r"route\.csv: line 6: s_m does not increase$"):
-        Route.load_csv(path)
+        load_route(path)
 
 
 def test_plan_names_the_real_line_of_a_decreasing_s(tmp_path: Path) -> None:
     path = tmp_path / "plan.csv"
     path.write_text(PLAN)
     with pytest.raises(InputError, match=r"plan\.csv: line 6: s_m does not increase$"):
-        Plan.load_csv(path)
+        load_plan(path)
 
 
 def test_grade_map_names_the_real_line_of_a_decreasing_s(tmp_path: Path) -> None:
     path = tmp_path / "map.csv"
     path.write_text(MAP)
     with pytest.raises(InputError, match=r"map\.csv:6: s_m must be strictly increasing"):
-        GradeMap.load_csv(path)
+        load_grade_map(path)
 
 
 def test_missing_column_names_the_header_line(tmp_path: Path) -> None:
     path = tmp_path / "route.csv"
     path.write_text("\n# no v_max\ns_m\n0\n1\n")
     with pytest.raises(InputError, match=r"route\.csv: line 3: missing column 'v_max_mps'"):
-        Route.load_csv(path)
+        load_route(path)
 
 
 @pytest.mark.parametrize(("wording", "where"), [(MAP_WORDING, ":5:"), (TABLE_WORDING, ": line 5:")])

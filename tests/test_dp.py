@@ -18,6 +18,7 @@ import pytest
 
 from vehicle_stack.cli import main
 from vehicle_stack.commands.plan import load_inputs
+from vehicle_stack.io.route_files import load_plan
 from vehicle_stack.model.vehicle import (
     J_PER_KWH,
     VehicleParams,
@@ -26,7 +27,6 @@ from vehicle_stack.model.vehicle import (
     rolling_resistance,
 )
 from vehicle_stack.planning import dp
-from vehicle_stack.planning.reference import Plan
 from vehicle_stack.planning.route import Route
 
 VEH = VehicleParams()
@@ -275,7 +275,7 @@ def test_cli_plan_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert data["energy_saving_pct"] == pytest.approx(
         100 * (1 - data["energy_kwh"] / data["baseline_energy_kwh"])
     )
-    plan = Plan.load_csv(out)
+    plan = load_plan(out)
     assert plan.s_m[0] == 0.0 and plan.s_m[-1] == 12000.0
     assert plan.v_ref_mps[0] == 0.0 and plan.v_ref_mps[-1] == 0.0
     assert math.isclose(plan.t_s[-1], data["trip_time_s"], rel_tol=1e-6)

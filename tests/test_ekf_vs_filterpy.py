@@ -18,7 +18,7 @@ from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config, EstimatorConfig
 from vehicle_stack.estimation.ekf import GradeMapEKF
 from vehicle_stack.io.logs import read_log
-from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.io.map_files import load_grade_map
 from vehicle_stack.model.vehicle import G
 from vehicle_stack.stack.pipeline import Pipeline
 
@@ -44,7 +44,7 @@ class Recorder(GradeMapEKF):
 
 def test_paper_ekf_agrees_with_filterpy_on_a_whole_drive() -> None:
     log = REPLAY / "paper-sim.log"
-    gm = GradeMap.load_csv(REPLAY / "paper-sim.map.csv")
+    gm = load_grade_map(REPLAY / "paper-sim.map.csv")
     cfg = Config(estimator=EstimatorConfig(kind="ekf", map_matching=False, theta_updates=True))
     pipeline = Pipeline(cfg, Codec(load_profile("vehicle_stack")), gm, None)
     est = pipeline.estimator

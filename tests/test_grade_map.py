@@ -12,6 +12,7 @@ import pytest
 import vehicle_stack
 from vehicle_stack.cli import main
 from vehicle_stack.errors import InputError
+from vehicle_stack.io.map_files import load_grade_map, save_grade_map
 from vehicle_stack.maps.grade_map import (
     EARTH_RADIUS_M,
     MAX_ABS_GRADE,
@@ -452,11 +453,11 @@ def test_csv_round_trip(tmp_path: Path) -> None:
     alt = alt + 5.0 * np.sin(np.arange(lat.size) / 20.0)
     m = GradeMap.from_track(lat, lon, alt)
     path = tmp_path / "map.csv"
-    m.save_csv(path)
+    save_grade_map(path, m)
     lines = path.read_text().splitlines()
     assert lines[0] == "s_m,altitude_m,grade"
     assert len(lines) == len(m.s_m) + 1
-    back = GradeMap.load_csv(path)
+    back = load_grade_map(path)
     np.testing.assert_allclose(back.s_m, m.s_m, atol=5e-5)
     np.testing.assert_allclose(back.altitude_m, m.altitude_m, atol=5e-5)
     np.testing.assert_allclose(back.grade, m.grade, atol=5e-9)
@@ -464,14 +465,14 @@ def test_csv_round_trip(tmp_path: Path) -> None:
 
 def test_save_csv_keeps_close_samples_distinct(tmp_path: Path) -> None:
     m = GradeMap(np.array([0.0, 1e-6, 1.0]), np.zeros(3), np.zeros(3))
-    m.save_csv(tmp_path / "close.csv")
-    np.testing.assert_array_equal(GradeMap.load_csv(tmp_path / "close.csv").s_m, m.s_m)
+    save_grade_map(tmp_path / "close.csv", m)
+    np.testing.assert_array_equal(load_grade_map(tmp_path / "close.csv").s_m, m.s_m)
 
 
 def test_save_csv_unwritable(tmp_path: Path) -> None:
     m = GradeMap(np.array([0.0, 1.0]), np.zeros(2), np.zeros(2))
     with pytest.raises(InputError, match="nodir"):
-        m.save_csv(tmp_path / "nodir" / "map.csv")
+        save_grade_map(tmp_path / "nodir" / "map.csv", m)
 
 
 def test_load_csv_without_grade_nonuniform_and_extra_columns(tmp_path: Path) -> None:
@@ -479,7 +480,7 @@ def test_load_csv_without_grade_nonuniform_and_extra_columns(tmp_path: Path) -> 
     path.write_text(
         "# comment line\nnote, ALTITUDE_M , S_M\nx,0.0,0\n\ny,1.0,10\nz,4.0,40\nw,4.5,50\n"
     )
-    m = GradeMap.load_csv(path)
+    m = load_grade_map(path)
     np.testing.assert_array_equal(m.s_m, [0.0, 10.0, 40.0, 50.0])
     np.testing.assert_allclose(m.grade, np.gradient([0.0, 1.0, 4.0, 4.5], [0.0, 10.0, 40.0, 50.0]))
 
@@ -505,19 +506,19 @@ def test_load_csv_errors_name_file_and_line(tmp_path: Path, text: str, message: 
     path = tmp_path / "broken_map.csv"
     path.write_text(text)
     with pytest.raises(InputError, match=message) as info:
-        GradeMap.load_csv(path)
+        load_grade_map(path)
     assert "broken_map.csv" in str(info.value)
 
 
 def test_load_csv_missing_binary_and_directory(tmp_path: Path) -> None:
     with pytest.raises(InputError, match=r"nothere\.csv: file not found"):
-        GradeMap.load_csv(tmp_path / "nothere.csv")
+        load_grade_map(tmp_path / "nothere.csv")
     binary = tmp_path / "blob.csv"
     binary.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe\x00\x00")
     with pytest.raises(InputError, match=r"blob\.csv"):
-        GradeMap.load_csv(binary)
+        load_grade_map(binary)
     with pytest.raises(InputError, match="directory"):
-        GradeMap.load_csv(tmp_path)
+        load_grade_map(tmp_path)
 
 
 # ---------------------------------------------------------------------- GPX / CSV tracks
@@ -606,14 +607,14 @@ def test_build_map_from_profiles_and_finished_maps(tmp_path: Path) -> None:
     np.testing.assert_allclose(m.grade, 0.05)
     assert len(m.s_m) == 21
     done = tmp_path / "done.csv"
-    m.save_csv(done)
+    save_grade_map(done, m)
     again = build_map(done, spacing_m=50.0, smoothing_m=500.0)  # loaded as is
     np.testing.assert_allclose(again.s_m, m.s_m)
 
 
 # ---------------------------------------------------------------------- bundled and real data
 def test_bundled_omaha_road() -> None:
-    m = GradeMap.load_csv(ROADS / "omaha_nds15.csv")
+    m = load_grade_map(ROADS / "omaha_nds15.csv")
     assert m.length_m == pytest.approx(15850.0)
     np.testing.assert_allclose(np.diff(m.s_m), 5.0)
     s = np.arange(m.s_min, m.s_max - 100.0, 5.0)
@@ -632,7 +633,7 @@ def test_bundled_omaha_road_regenerates_from_source() -> None:
     # a clean track: none of the real-track repairs applies, the map is the one bundled
     assert (report.invalid_points, report.position_outliers, report.standstills) == (0, 0, 0)
     assert (report.held_altitude, report.altitude_outliers) == (False, 0)
-    bundled = GradeMap.load_csv(ROADS / "omaha_nds15.csv")
+    bundled = load_grade_map(ROADS / "omaha_nds15.csv")
     np.testing.assert_allclose(m.s_m, bundled.s_m)
     np.testing.assert_allclose(m.altitude_m, bundled.altitude_m, atol=1e-4)
     np.testing.assert_allclose(m.grade, bundled.grade, atol=1e-7)

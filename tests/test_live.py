@@ -16,10 +16,10 @@ from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.logs import read_log
-from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_route
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.planning.reference import References
-from vehicle_stack.planning.route import Route
 from vehicle_stack.stack.live import BusMonitor, error_classes, open_bus, run_loop, sysfs_link
 from vehicle_stack.stack.pipeline import Pipeline
 
@@ -28,8 +28,8 @@ REPLAY = Path(__file__).resolve().parents[1] / "replay"
 
 def _paper_pipeline(publish: object = None) -> tuple[Codec, Pipeline]:
     codec = Codec(load_profile("vehicle_stack"))
-    gm = GradeMap.load_csv(REPLAY / "paper-sim.map.csv")
-    refs = References(Route.load_csv(REPLAY / "paper-sim.route.csv"), gm)
+    gm = load_grade_map(REPLAY / "paper-sim.map.csv")
+    refs = References(load_route(REPLAY / "paper-sim.route.csv"), gm)
     return codec, Pipeline(Config(), codec, gm, refs, publish=publish)  # type: ignore[arg-type]
 
 

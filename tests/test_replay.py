@@ -328,15 +328,15 @@ def test_a_bounded_history_keeps_memory_flat_and_the_metrics_equal() -> None:
     from vehicle_stack.can.codec import Codec
     from vehicle_stack.can.profile import load_profile
     from vehicle_stack.io.logs import read_log
-    from vehicle_stack.maps.grade_map import GradeMap
-    from vehicle_stack.planning.route import Route
+    from vehicle_stack.io.map_files import load_grade_map
+    from vehicle_stack.io.route_files import load_route
     from vehicle_stack.stack.pipeline import Pipeline
     from vehicle_stack.stack.replay import read_manifest
 
     log = REPLAY_DIR / "paper-sim.log"
     manifest = read_manifest(log)
-    gm = GradeMap.load_csv(REPLAY_DIR / manifest["map"])
-    refs = References(Route.load_csv(REPLAY_DIR / manifest["route"]), gm, None)
+    gm = load_grade_map(REPLAY_DIR / manifest["map"])
+    refs = References(load_route(REPLAY_DIR / manifest["route"]), gm, None)
     codec = Codec(load_profile("vehicle_stack"))
     full = Pipeline(Config(), codec, gm, refs)
     bounded = Pipeline(Config(), codec, gm, refs, history=50)
@@ -360,14 +360,14 @@ def test_a_bounded_history_keeps_memory_flat_and_the_metrics_equal() -> None:
 def _paper_pipeline():
     from vehicle_stack.can.codec import Codec
     from vehicle_stack.can.profile import load_profile
-    from vehicle_stack.maps.grade_map import GradeMap
-    from vehicle_stack.planning.route import Route
+    from vehicle_stack.io.map_files import load_grade_map
+    from vehicle_stack.io.route_files import load_route
     from vehicle_stack.stack.pipeline import Pipeline
     from vehicle_stack.stack.replay import read_manifest
 
     manifest = read_manifest(REPLAY_DIR / "paper-sim.log")
-    gm = GradeMap.load_csv(REPLAY_DIR / manifest["map"])
-    refs = References(Route.load_csv(REPLAY_DIR / manifest["route"]), gm, None)
+    gm = load_grade_map(REPLAY_DIR / manifest["map"])
+    refs = References(load_route(REPLAY_DIR / manifest["route"]), gm, None)
     return Pipeline(Config(), Codec(load_profile("vehicle_stack")), gm, refs)
 
 

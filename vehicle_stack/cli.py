@@ -83,18 +83,18 @@ def _cmd_run(args: argparse.Namespace) -> dict[str, Any] | None:
 
     from vehicle_stack.can.codec import Codec
     from vehicle_stack.can.profile import load_profile
-    from vehicle_stack.maps.grade_map import GradeMap
-    from vehicle_stack.planning.reference import Plan, References
-    from vehicle_stack.planning.route import Route
+    from vehicle_stack.io.map_files import load_grade_map
+    from vehicle_stack.io.route_files import load_plan, load_route
+    from vehicle_stack.planning.reference import References
     from vehicle_stack.stack.live import open_bus, run_loop, stop_on_signals
     from vehicle_stack.stack.pipeline import Pipeline
     from vehicle_stack.telemetry.publisher import make_publisher
 
     config = load_config(Path(args.config) if args.config else None)
     codec = Codec(load_profile(args.profile or config.profile))
-    grade_map = GradeMap.load_csv(Path(args.map)) if args.map else None
-    route = Route.load_csv(Path(args.route)) if args.route else None
-    plan = Plan.load_csv(Path(args.plan)) if args.plan else None
+    grade_map = load_grade_map(Path(args.map)) if args.map else None
+    route = load_route(Path(args.route)) if args.route else None
+    plan = load_plan(Path(args.plan)) if args.plan else None
     refs = References(route, grade_map, plan) if route is not None else None
     bus = open_bus(args.interface, args.channel)
     publisher = make_publisher(config, Path(args.health_log) if args.health_log else None)
@@ -256,6 +256,7 @@ def _print_demo_table(r: dict[str, Any]) -> None:
 def _cmd_map_build(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
 
+    from vehicle_stack.io.map_files import save_grade_map
     from vehicle_stack.maps.grade_map import build_map_report
 
     held = {"auto": None, "yes": True, "no": False}[args.held_altitude]
@@ -266,7 +267,7 @@ def _cmd_map_build(args: argparse.Namespace) -> dict[str, Any]:
         standstill_m=args.standstill,
         held_altitude=held,
     )
-    gm.save_csv(Path(args.out))
+    save_grade_map(Path(args.out), gm)
     return {
         "length_m": gm.length_m,
         "points": int(gm.s_m.size),

@@ -22,7 +22,7 @@ from test_bad_input import (  # the helpers, not the tests
 )
 
 from vehicle_stack.cli import main
-from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.io.map_files import load_grade_map
 
 HILLY_BLF = REPLAY_DIR / "hilly-drive.blf"
 
@@ -96,7 +96,7 @@ def test_gpx_with_broken_timestamps_builds_the_same_map(tmp_path: Path, capsys) 
         out = tmp_path / f"{track.stem}.csv"
         assert main(["map", "build", str(track), "--out", str(out), "--json"]) == 0
         capsys.readouterr()
-        maps.append(GradeMap.load_csv(out))
+        maps.append(load_grade_map(out))
     assert maps[0].s_m.tolist() == maps[1].s_m.tolist()
     assert maps[0].grade.tolist() == maps[1].grade.tolist()
 

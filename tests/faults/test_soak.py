@@ -31,6 +31,8 @@ from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.io.logs import read_log, write_log
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_route
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.planning.reference import References
 from vehicle_stack.planning.route import Route
@@ -109,8 +111,8 @@ def check(result: Soak) -> None:
 
 
 def test_soak_bundled_drive_4_min() -> None:
-    route = Route.load_csv(REPLAY_DIR / "paper-sim.route.csv")
-    gm = GradeMap.load_csv(REPLAY_DIR / "paper-sim.map.csv")
+    route = load_route(REPLAY_DIR / "paper-sim.route.csv")
+    gm = load_grade_map(REPLAY_DIR / "paper-sim.map.csv")
     result = soak(REPLAY_DIR / "paper-sim.log", route, gm, 40_000)
     assert result.frames == 37_299 and result.duration_s > 230.0
     check(result)
@@ -174,8 +176,8 @@ def test_live_10_min_at_full_bus_load() -> None:
     counted."""
     minutes = float(os.environ.get("VEHICLE_STACK_LIVE_MINUTES", "10"))
     log = REPLAY_DIR / "hilly-drive.blf"
-    route = Route.load_csv(REPLAY_DIR / "hilly-drive.route.csv")
-    gm = GradeMap.load_csv(REPLAY_DIR / "hilly-drive.map.csv")
+    route = load_route(REPLAY_DIR / "hilly-drive.route.csv")
+    gm = load_grade_map(REPLAY_DIR / "hilly-drive.map.csv")
     pipeline = TimedPipeline(
         Config(), Codec(load_profile("vehicle_stack")), gm, References(route, gm)
     )

@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 
 from vehicle_stack.errors import InputError
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_route, save_plan
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import VehicleParams
 from vehicle_stack.planning import dp
@@ -53,11 +55,11 @@ class PlanInputs:
 def load_inputs(route: str, map_path: str | None = None) -> PlanInputs:
     """Read the route (file or bundled name) and the optional grade map."""
     rpath = resolve_route(route)
-    r = Route.load_csv(rpath)
+    r = load_route(rpath)
     gm = None
     mpath = Path(map_path) if map_path else None
     if mpath is not None:
-        gm = GradeMap.load_csv(mpath)
+        gm = load_grade_map(mpath)
         if r.s_m[0] < gm.s_min - 1.0 or r.s_m[-1] > gm.s_max + 1.0:
             raise InputError(
                 f"{mpath}: the map covers s = {gm.s_min:.1f}..{gm.s_max:.1f} m, the route "
@@ -120,7 +122,7 @@ def run_plan(
     out_json = summary(result, baseline, solve_s, inputs)
     if out is not None:
         try:
-            result.plan.save_csv(out)
+            save_plan(out, result.plan)
         except OSError as exc:
             raise InputError(f"{out}: cannot write ({exc.strerror or exc})") from None
         out_json["out"] = str(out)

@@ -16,6 +16,7 @@ from typing import Any
 
 from vehicle_stack.commands.plan import DEFAULT_ROUTE, load_inputs
 from vehicle_stack.errors import InputError
+from vehicle_stack.io.route_files import save_plan
 from vehicle_stack.planning import dp
 
 NAME = "paper-planner"
@@ -118,7 +119,7 @@ def run(out_dir: Path, runs: int | None = None, route: str = DEFAULT_ROUTE) -> d
     plans = {}
     for g in GAMMAS:
         path = out_dir / f"{NAME}_plan_gamma{g:g}.csv"
-        results[g].plan.save_csv(path)
+        save_plan(path, results[g].plan)
         plans[f"{g:g}"] = str(path)
     pareto = out_dir / f"{NAME}_pareto.png"
     profiles = out_dir / f"{NAME}_profiles.png"

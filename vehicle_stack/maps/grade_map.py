@@ -265,55 +265,6 @@ class GradeMap:
         )
         return gm
 
-    # ------------------------------------------------------------------ file I/O
-    def save_csv(self, path: PathLike) -> None:
-        """Write ``s_m,altitude_m,grade`` (header line, then ``%.4f,%.4f,%.8f`` rows)."""
-        s_fmt = "%.4f"
-        if np.any(np.diff(np.round(self.s_m, 4)) <= 0.0):
-            s_fmt = "%.17g"  # samples closer than 0.1 mm: keep them distinct
-        try:
-            np.savetxt(
-                path,
-                np.column_stack((self.s_m, self.altitude_m, self.grade)),
-                fmt=(s_fmt, "%.4f", "%.8f"),
-                delimiter=",",
-                header=",".join(_MAP_COLUMNS),
-                comments="",
-            )
-        except OSError as exc:
-            raise InputError(f"{path}: cannot write grade map ({exc.strerror or exc})") from None
-
-    @classmethod
-    def load_csv(cls, path: PathLike) -> GradeMap:
-        """Read a map written by :meth:`save_csv` (or any CSV with these columns).
-
-        Columns are found by header name (case-insensitive, any order, extra columns
-        ignored): ``s_m`` and ``altitude_m`` are required; ``grade`` is optional and computed
-        from the altitude by :func:`numpy.gradient` over ``s_m`` when absent.  ``s_m`` may be
-        non-uniform but must be strictly increasing.  Blank lines and lines starting with
-        ``#`` are skipped.  Errors raise :class:`InputError` naming the file and the line.
-        """
-        table = read_table(path, MAP_WORDING)
-        s = table.column("s_m")
-        z = table.column("altitude_m")
-        if len(s) < 2:
-            raise InputError(f"{path}: needs at least 2 data rows, got {len(s)}")
-        table.check_increasing(s, "s_m")
-        if table.has("grade"):
-            p = table.column("grade")
-            bad = np.flatnonzero(np.abs(p) >= 1.0)
-            if bad.size:
-                i = int(bad[0])
-                raise InputError(
-                    f"{table.at(i)}: |grade| must be < 1 (sine of the slope), got {p[i]!r}"
-                )
-        else:
-            p = np.gradient(z, s)
-        try:
-            return cls(s, z, p)
-        except InputError as exc:
-            raise InputError(f"{path}: {exc}") from None
-
 
 # ---------------------------------------------------------------------- track files
 def load_track(path: PathLike) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -545,6 +496,8 @@ def build_map_report(
       smoothing); otherwise :meth:`GradeMap.from_altitude` with ``spacing_m``/``smoothing_m``.
       A profile is taken as it is: its report counts its rows and nothing dropped.
     """
+    from vehicle_stack.io.map_files import load_grade_map
+
     p = Path(path)
     if not _is_gpx(p):
         table = read_table(p, MAP_WORDING)
@@ -553,7 +506,7 @@ def build_map_report(
                 len(table.rows), 0, 0, len(table.rows), 0, False, len(table.rows), 0
             )
             if table.has("grade"):
-                return GradeMap.load_csv(p), as_is
+                return load_grade_map(p), as_is
             s = table.column("s_m")
             z = table.column("altitude_m")
             try:

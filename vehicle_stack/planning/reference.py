@@ -1,18 +1,17 @@
 """Position-dependent references for the controller: v_ref(s), speed bounds, grade p(s).
 
-The planner's output (plan CSV ``s_m,v_ref_mps,u_N,t_s``) gives v_ref(s); with no plan the
-traffic-flow profile v_max(s) of the route is the reference (the paper's baseline).
+The planner's output (plan file ``s_m,v_ref_mps,u_N,t_s``, io/route_files.py) gives v_ref(s);
+with no plan the traffic-flow profile v_max(s) of the route is the reference (the paper's
+baseline).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
-from vehicle_stack.io.csvio import TABLE_WORDING, read_table, write_columns
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.planning.route import Route
 
@@ -25,26 +24,6 @@ class Plan:
     v_ref_mps: Array
     u_n: Array
     t_s: Array
-
-    def save_csv(self, path: Path) -> None:
-        write_columns(
-            path,
-            {"s_m": self.s_m, "v_ref_mps": self.v_ref_mps, "u_N": self.u_n, "t_s": self.t_s},
-            {"s_m": ".3f", "v_ref_mps": ".5f", "u_N": ".2f", "t_s": ".4f"},
-        )
-
-    @classmethod
-    def load_csv(cls, path: Path) -> Plan:
-        table = read_table(path, TABLE_WORDING)
-        cols = table.select(("s_m", "v_ref_mps"), ("u_n", "t_s"))
-        table.check_increasing(cols["s_m"], "s_m")
-        n = cols["s_m"].size
-        return cls(
-            cols["s_m"],
-            cols["v_ref_mps"],
-            cols.get("u_n", np.zeros(n)),
-            cols.get("t_s", np.zeros(n)),
-        )
 
 
 @dataclass(frozen=True)

@@ -1,21 +1,19 @@
 """A route: traffic-speed bounds v_max(s), v_min(s) and the grade along it.
 
-Route CSV: ``s_m,v_max_mps,v_min_mps`` (+ optional ``grade``). A stop (signal, stop sign)
-is a point where v_max is 0. v_min defaults to v_max / 2 as in the paper's Control Results;
-it cannot hold at standstill, so wherever the input limits cannot reach it (origin, stops,
-destination) the planner lets it give way (see planning/).
+Route file (io/route_files.py): ``s_m,v_max_mps,v_min_mps`` (+ optional ``grade``). A stop
+(signal, stop sign) is a point where v_max is 0. v_min defaults to v_max / 2 as in the
+paper's Control Results; it cannot hold at standstill, so wherever the input limits cannot
+reach it (origin, stops, destination) the planner lets it give way (see planning/).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
 from vehicle_stack.errors import InputError
-from vehicle_stack.io.csvio import TABLE_WORDING, read_table, write_columns
 
 Array = npt.NDArray[np.float64]
 
@@ -54,27 +52,3 @@ class Route:
     def from_limits(cls, s_m: Array, v_max_mps: Array, grade: Array | None = None) -> Route:
         """v_min = v_max / 2, as in the paper."""
         return cls(s_m, v_max_mps, 0.5 * v_max_mps, grade)
-
-    def save_csv(self, path: Path) -> None:
-        cols: dict[str, npt.ArrayLike] = {
-            "s_m": self.s_m,
-            "v_max_mps": self.v_max_mps,
-            "v_min_mps": self.v_min_mps,
-        }
-        if self.grade is not None:
-            cols["grade"] = self.grade
-        write_columns(
-            path, cols, {"s_m": ".3f", "grade": ".8f", "v_max_mps": ".4f", "v_min_mps": ".4f"}
-        )
-
-    @classmethod
-    def load_csv(cls, path: Path) -> Route:
-        table = read_table(path, TABLE_WORDING)
-        cols = table.select(("s_m", "v_max_mps"), ("v_min_mps", "grade"))
-        table.check_increasing(cols["s_m"], "s_m")
-        v_max = cols["v_max_mps"]
-        v_min = cols.get("v_min_mps", 0.5 * v_max)
-        try:
-            return cls(cols["s_m"], v_max, v_min, cols.get("grade"))
-        except InputError as exc:
-            raise InputError(f"{path}: {exc}") from None

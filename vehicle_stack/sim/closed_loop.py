@@ -39,12 +39,12 @@ from vehicle_stack.can.rx_checks import RxChecks
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
-from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_plan, load_route, save_plan
 from vehicle_stack.messages import CommandMode, Estimate
 from vehicle_stack.model.vehicle import traction_energy_kwh
 from vehicle_stack.planning import dp
 from vehicle_stack.planning.reference import Plan, References
-from vehicle_stack.planning.route import Route
 from vehicle_stack.sim.faults import Delivery, Fault, FaultInjector
 from vehicle_stack.sim.plant import grade_lookup, plant_step
 from vehicle_stack.sim.run import PLANT_DT
@@ -74,7 +74,7 @@ def urban_scenario(seed: int) -> Scenario:
 
     rng = np.random.default_rng(seed)
     road = _omaha_road()
-    route = Route.load_csv(resolve_route(URBAN_ROUTE))
+    route = load_route(resolve_route(URBAN_ROUTE))
     return Scenario(
         URBAN_ROUTE,
         seed,
@@ -405,23 +405,23 @@ def simulate_closed_loop(
 
     scenario = closed_loop_scenario(scenario_name, seed)
     if plan_path is not None:
-        plan = Plan.load_csv(plan_path)
+        plan = load_plan(plan_path)
     else:
         plan = plan_for(scenario, DEFAULT_GAMMA if gamma is None else gamma)
     out.parent.mkdir(parents=True, exist_ok=True)
     files = write_side_files(scenario, out)
     plan_file = sidecar(out, "plan.csv")
-    plan.save_csv(plan_file)
+    save_plan(plan_file, plan)
     files["plan"] = plan_file.name
     # the stack runs on its files as written (CSV precision), so that a replay of the log
     # with them gives the same commands, bit for bit
     base = out.parent
     stack_scenario = replace(
         scenario,
-        prior_map=GradeMap.load_csv(base / files["map"]),
-        route=Route.load_csv(base / files["route"]),
+        prior_map=load_grade_map(base / files["map"]),
+        route=load_route(base / files["route"]),
     )
-    plan = Plan.load_csv(plan_file)
+    plan = load_plan(plan_file)
     run = run_closed_loop(stack_scenario, config, plan, position=position)
     n = write_log(out, run.frames)
     duration = float(run.frames[-1].timestamp - run.frames[0].timestamp) if run.frames else 0.0

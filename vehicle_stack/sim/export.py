@@ -10,6 +10,8 @@ from vehicle_stack import __version__
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.io.logs import log_stem, write_log
+from vehicle_stack.io.map_files import save_grade_map
+from vehicle_stack.io.route_files import save_route
 from vehicle_stack.sim.run import Truth, drive, sensor_frames
 from vehicle_stack.sim.scenarios import Scenario, build_scenario
 
@@ -83,14 +85,14 @@ def write_side_files(scenario: Scenario, out: Path) -> dict[str, str]:
     """The prior map (what the stack gets), the true road, and the route beside the log."""
     files: dict[str, str] = {}
     prior = sidecar(out, "map.csv")
-    scenario.prior_map.save_csv(prior)
+    save_grade_map(prior, scenario.prior_map)
     files["map"] = prior.name
     truth_map = sidecar(out, "truth_map.csv")
-    scenario.road.save_csv(truth_map)
+    save_grade_map(truth_map, scenario.road)
     files["truth_map"] = truth_map.name
     if scenario.route is not None:
         route = sidecar(out, "route.csv")
-        scenario.route.save_csv(route)
+        save_route(route, scenario.route)
         files["route"] = route.name
     return files
 

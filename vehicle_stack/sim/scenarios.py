@@ -23,6 +23,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.csvio import read_columns
+from vehicle_stack.io.map_files import load_grade_map
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import VehicleParams
 from vehicle_stack.planning.route import Route
@@ -144,7 +145,7 @@ def _paper_sim(seed: int) -> Scenario:
 
 
 def _omaha_road() -> GradeMap:
-    return GradeMap.load_csv(DATA / "roads" / "omaha_nds15.csv")
+    return load_grade_map(DATA / "roads" / "omaha_nds15.csv")
 
 
 def _hilly_sensors(rng: np.random.Generator) -> SensorModel:

@@ -21,6 +21,8 @@ from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.io.logs import log_stem, read_log, write_log
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_plan, load_route
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import traction_energy_kwh
 from vehicle_stack.planning.reference import Plan, References
@@ -79,9 +81,9 @@ def resolve_inputs(
     return ReplayInputs(
         log=log,
         profile=profile or str(manifest.get("profile", config.profile)),
-        grade_map=GradeMap.load_csv(map_path) if map_path else None,
-        route=Route.load_csv(route_path) if route_path else None,
-        plan=Plan.load_csv(plan_path) if plan_path else None,
+        grade_map=load_grade_map(map_path) if map_path else None,
+        route=load_route(route_path) if route_path else None,
+        plan=load_plan(plan_path) if plan_path else None,
         files={
             "map": str(map_path) if map_path else None,
             "route": str(route_path) if route_path else None,

@@ -22,13 +22,14 @@ def main(argv: list[str]) -> int:
     repo = HERE.parents[2]
     if str(repo) not in sys.path:
         sys.path.insert(0, str(repo))
+    from vehicle_stack.io.map_files import save_grade_map
     from vehicle_stack.maps.grade_map import GradeMap, load_track
 
     shared = Path(argv[1]) if len(argv) > 1 else repo.parent / "shared" / "data"
     lat, lon, alt = load_track(shared / "roads" / "driveplotr" / "nds_drive15.csv")
     road = GradeMap.from_track(lat, lon, alt, spacing_m=SPACING_M, smoothing_m=SMOOTHING_M)
     out = HERE / "omaha_nds15.csv"
-    road.save_csv(out)
+    save_grade_map(out, road)
     print(f"{out}: {len(road.s_m)} samples, {road.length_m:.0f} m")
     return 0
 

@@ -68,17 +68,18 @@ def main(argv: list[str]) -> int:
     repo = HERE.parents[2]
     if str(repo) not in sys.path:
         sys.path.insert(0, str(repo))
-    from vehicle_stack.maps.grade_map import GradeMap
+    from vehicle_stack.io.map_files import load_grade_map
+    from vehicle_stack.io.route_files import save_route
     from vehicle_stack.planning.route import Route
 
     shared = Path(argv[1]) if len(argv) > 1 else repo.parent / "shared" / "data"
     v, limit = read_drive(shared / "roads" / "rsk-twizy" / DRIVE)
     cols = build(v, limit)
-    road = GradeMap.load_csv(HERE.parent / "roads" / "omaha_nds15.csv")
+    road = load_grade_map(HERE.parent / "roads" / "omaha_nds15.csv")
     grade = np.asarray(road.grade_at(cols["s_m"]), dtype=float)
     route = Route(cols["s_m"], cols["v_max_mps"], cols["v_min_mps"], grade)
     out = HERE / "urban_12km.csv"
-    route.save_csv(out)
+    save_route(out, route)
     moving = route.v_max_mps[route.v_max_mps > 0] * 3.6
     print(
         f"{out}: {route.s_m.size} samples, {route.length_m:.0f} m, "
