@@ -11,6 +11,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from vehicle_stack.config import EstimatorConfig
 from vehicle_stack.estimation.estimator import Estimator
+from vehicle_stack.maps.builder import map_from_altitude
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import G
 
@@ -41,7 +42,7 @@ def random_map(length: float, seed: int) -> GradeMap:
     s = np.arange(0.0, length + 1.0, 1.0)
     z = gaussian_filter1d(rng.normal(size=s.size), 60.0)
     z *= 3.0 / z.std()
-    return GradeMap.from_altitude(s, z, spacing_m=1.0, smoothing_m=0.0)
+    return map_from_altitude(s, z, spacing_m=1.0, smoothing_m=0.0)
 
 
 def simulate(

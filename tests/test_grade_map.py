@@ -1,4 +1,4 @@
-"""Tests of the prior road-grade map p(s) (vehicle_stack.maps.grade_map)."""
+"""Tests of the prior road-grade map p(s): lookup, builder, tracks, files (vehicle_stack.maps)."""
 
 from __future__ import annotations
 
@@ -13,16 +13,17 @@ import vehicle_stack
 from vehicle_stack.cli import main
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.map_files import load_grade_map, save_grade_map
-from vehicle_stack.maps.grade_map import (
+from vehicle_stack.maps.builder import (
     EARTH_RADIUS_M,
     MAX_ABS_GRADE,
-    GradeMap,
     build_map,
     build_map_report,
     haversine_m,
-    load_track,
+    map_from_altitude,
     map_from_track,
 )
+from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.maps.tracks import load_track
 
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 ROADS = Path(vehicle_stack.__file__).resolve().parent / "data" / "roads"
@@ -48,7 +49,7 @@ def test_from_altitude_polynomial_matches_analytic_derivative() -> None:
     rng = np.random.default_rng(1)
     s = np.sort(np.concatenate(([0.0, 2000.0], rng.uniform(0.0, 2000.0, 300))))
     z, _, _ = cubic(s)
-    m = GradeMap.from_altitude(s, z, spacing_m=5.0, smoothing_m=50.0)
+    m = map_from_altitude(s, z, spacing_m=5.0, smoothing_m=50.0)
     assert m.s_min == 0.0
     assert m.s_max == 2000.0
     assert m.length_m == 2000.0
@@ -58,7 +59,7 @@ def test_from_altitude_polynomial_matches_analytic_derivative() -> None:
     np.testing.assert_allclose(m.grade, dz_true, atol=1e-3)
     # dp/ds: on samples already on the grid (no interpolation kinks) it is the analytic z''.
     s_grid = np.arange(0.0, 2000.1, 5.0)
-    m = GradeMap.from_altitude(s_grid, cubic(s_grid)[0], spacing_m=5.0, smoothing_m=50.0)
+    m = map_from_altitude(s_grid, cubic(s_grid)[0], spacing_m=5.0, smoothing_m=50.0)
     mid = 0.5 * (m.s_m[1:] + m.s_m[:-1])
     inner = (mid > 50.0) & (mid < 1950.0)
     d2z_mid = cubic(mid)[2]
@@ -69,11 +70,11 @@ def test_from_altitude_polynomial_matches_analytic_derivative() -> None:
 def test_from_altitude_sorts_averages_duplicates_and_keeps_uniform_grid() -> None:
     s = np.array([30.0, 0.0, 10.0, 10.0, 20.0, 33.0])
     z = np.array([3.0, 0.0, 0.5, 1.5, 2.0, 3.3])
-    m = GradeMap.from_altitude(s, z, spacing_m=10.0, smoothing_m=0.0)
+    m = map_from_altitude(s, z, spacing_m=10.0, smoothing_m=0.0)
     np.testing.assert_array_equal(m.s_m, [0.0, 10.0, 20.0, 30.0])  # 3 m remainder dropped
     np.testing.assert_allclose(m.altitude_m, [0.0, 1.0, 2.0, 3.0])
     np.testing.assert_allclose(m.grade, 0.1)
-    short = GradeMap.from_altitude([0.0, 2.0], [0.0, 0.1], spacing_m=5.0)
+    short = map_from_altitude([0.0, 2.0], [0.0, 0.1], spacing_m=5.0)
     np.testing.assert_array_equal(short.s_m, [0.0, 2.0])
     np.testing.assert_allclose(short.grade, 0.05)
 
@@ -84,13 +85,13 @@ def test_from_altitude_smoothing_reduces_grade_noise_and_clips() -> None:
     z_true = 20.0 * np.sin(2 * np.pi * s / 2000.0)
     z = z_true + rng.normal(0.0, 0.5, s.size)
     true_grade = 20.0 * 2 * np.pi / 2000.0 * np.cos(2 * np.pi * s / 2000.0)
-    raw = GradeMap.from_altitude(s, z, spacing_m=5.0, smoothing_m=0.0)
-    smooth = GradeMap.from_altitude(s, z, spacing_m=5.0, smoothing_m=200.0)
+    raw = map_from_altitude(s, z, spacing_m=5.0, smoothing_m=0.0)
+    smooth = map_from_altitude(s, z, spacing_m=5.0, smoothing_m=200.0)
     err_raw = np.std(raw.grade_at(s) - true_grade)
     err_smooth = np.std(smooth.grade_at(s) - true_grade)
     assert err_smooth < 0.25 * err_raw
     assert err_smooth < 0.01
-    cliff = GradeMap.from_altitude([0.0, 10.0, 20.0], [0.0, 0.0, 9.0], smoothing_m=0.0)
+    cliff = map_from_altitude([0.0, 10.0, 20.0], [0.0, 0.0, 9.0], smoothing_m=0.0)
     assert np.max(np.abs(cliff.grade)) == pytest.approx(0.3)
 
 
@@ -99,16 +100,16 @@ def test_from_altitude_smoothing_reduces_grade_noise_and_clips() -> None:
 )
 def test_from_altitude_rejects_bad_parameters(spacing: float, smoothing: float) -> None:
     with pytest.raises(InputError):
-        GradeMap.from_altitude([0.0, 100.0], [0.0, 1.0], spacing_m=spacing, smoothing_m=smoothing)
+        map_from_altitude([0.0, 100.0], [0.0, 1.0], spacing_m=spacing, smoothing_m=smoothing)
 
 
 def test_from_altitude_rejects_bad_profiles() -> None:
     with pytest.raises(InputError, match="non-finite"):
-        GradeMap.from_altitude([0.0, 1.0, 2.0], [0.0, math.nan, 1.0])
+        map_from_altitude([0.0, 1.0, 2.0], [0.0, math.nan, 1.0])
     with pytest.raises(InputError, match="distinct"):
-        GradeMap.from_altitude([1.0, 1.0], [0.0, 1.0])
+        map_from_altitude([1.0, 1.0], [0.0, 1.0])
     with pytest.raises(InputError, match="length"):
-        GradeMap.from_altitude([0.0, 1.0, 2.0], [0.0, 1.0])
+        map_from_altitude([0.0, 1.0, 2.0], [0.0, 1.0])
 
 
 # ---------------------------------------------------------------------- the map itself
@@ -182,7 +183,7 @@ def test_haversine_meridian_and_equator() -> None:
 
 def test_from_track_straight_climb_known_geometry() -> None:
     lat, lon, alt = north_line()
-    m = GradeMap.from_track(lat, lon, alt, spacing_m=5.0, smoothing_m=50.0)
+    m = map_from_track(lat, lon, alt, spacing_m=5.0, smoothing_m=50.0)[0]
     along = 2000.0 * math.hypot(1.0, 0.05)
     assert m.s_min == 0.0
     assert m.s_max == pytest.approx(5.0 * math.floor(along / 5.0))
@@ -192,16 +193,16 @@ def test_from_track_straight_climb_known_geometry() -> None:
 
 def test_from_track_drops_invalid_and_standstill_points() -> None:
     lat, lon, alt = north_line()
-    ref = GradeMap.from_track(lat, lon, alt)
+    ref = map_from_track(lat, lon, alt)[0]
     jitter = 0.2 / M_PER_DEG  # 0.2 m
     idx = 100
     stop_lat = lat[idx] + jitter * np.array([1.0, -1.0, 0.5, 0.0, 1.0])
     lat2 = np.concatenate((lat[:idx], stop_lat, [math.nan, lat[idx]], lat[idx:]))
     lon2 = np.concatenate((lon[:idx], np.full(5, 7.0), [7.0, 7.0], lon[idx:]))
     alt2 = np.concatenate((alt[:idx], np.full(5, alt[idx] + 3.0), [alt[idx], math.nan], alt[idx:]))
-    with_junk = GradeMap.from_track(
+    with_junk = map_from_track(
         np.concatenate(([91.0], lat2)), np.concatenate(([7.0], lon2)), np.concatenate(([0.0], alt2))
-    )
+    )[0]
     assert with_junk.length_m == pytest.approx(ref.length_m, abs=0.5)
 
 
@@ -211,17 +212,17 @@ def test_from_track_altitude_noise_does_not_inflate_distance() -> None:
     alt = 300.0 + rng.normal(0.0, 1.0, lat.size)
     naive = np.sum(np.hypot(10.0, np.diff(alt)))
     assert naive > 5000.0 * 1.005  # the naive length is visibly inflated
-    m = GradeMap.from_track(lat, lon, alt, smoothing_m=200.0)
+    m = map_from_track(lat, lon, alt, smoothing_m=200.0)[0]
     assert 4995.0 <= m.s_max <= 5000.0 * 1.0005
 
 
 def test_from_track_errors() -> None:
     with pytest.raises(InputError, match="at least 2"):
-        GradeMap.from_track([45.0, math.nan], [7.0, 7.0], [1.0, 1.0])
+        map_from_track([45.0, math.nan], [7.0, 7.0], [1.0, 1.0])[0]
     with pytest.raises(InputError, match=r"0\.5 m"):
-        GradeMap.from_track([45.0, 45.0, 45.0], [7.0, 7.0, 7.0], [1.0, 2.0, 3.0])
+        map_from_track([45.0, 45.0, 45.0], [7.0, 7.0, 7.0], [1.0, 2.0, 3.0])[0]
     with pytest.raises(InputError, match="length"):
-        GradeMap.from_track([45.0, 45.1], [7.0, 7.0], [1.0])
+        map_from_track([45.0, 45.1], [7.0, 7.0], [1.0])[0]
 
 
 # ---------------------------------------------------------------------- real-track artefacts
@@ -276,7 +277,7 @@ def test_outliers_at_the_start_and_a_track_with_no_consistent_altitude() -> None
     assert m.s_min == pytest.approx(2 * 10.0 * math.hypot(1.0, 0.02), abs=0.1)
     np.testing.assert_allclose(m.grade, math.sin(math.atan(0.02)), atol=1e-6)
     with pytest.raises(InputError, match="consistent altitude"):
-        GradeMap.from_track([45.0, 45.0001], [7.0, 7.0], [100.0, 200.0])
+        map_from_track([45.0, 45.0001], [7.0, 7.0], [100.0, 200.0])[0]
 
 
 def held_descent(
@@ -302,7 +303,7 @@ def test_held_altitude_staircase_is_detected_and_joined_where_it_changes() -> No
     assert report.altitude_readings == 6  # one per held value
     assert report.altitude_outliers == 0
     np.testing.assert_allclose(m.grade, grade, atol=1e-4)
-    staircase = GradeMap.from_track(lat, lon, alt, smoothing_m=200.0, held_altitude=False)
+    staircase = map_from_track(lat, lon, alt, smoothing_m=200.0, held_altitude=False)[0]
     assert staircase.grade.min() < -0.1
 
 
@@ -313,7 +314,7 @@ def test_quantized_altitude_refreshed_at_every_fix_is_read_where_it_changes() ->
     lat, lon, alt, grade = held_descent(fix_every=1, refresh=1)
     m, report = map_from_track(lat, lon, alt)
     assert report.held_altitude
-    staircase = GradeMap.from_track(lat, lon, alt, held_altitude=False)
+    staircase = map_from_track(lat, lon, alt, held_altitude=False)[0]
     inner = (m.s_m > 100.0) & (m.s_m < 2900.0)
     error = np.max(np.abs(m.grade[inner] - grade))
     assert error < np.max(np.abs(staircase.grade[inner] - grade)) / 3.0
@@ -348,7 +349,7 @@ def test_standstill_jitter_and_altitude_drift_do_not_become_grade() -> None:
     assert m.length_m == pytest.approx(5.0 * math.floor(length / 5.0))
     np.testing.assert_allclose(m.grade, math.sin(math.atan(0.02)), atol=1e-4)
     # standstill_m=0: the jitter is kept as distance and the drift climbs on it
-    jittery = GradeMap.from_track(lat, lon, alt, standstill_m=0.0)
+    jittery = map_from_track(lat, lon, alt, standstill_m=0.0)[0]
     assert jittery.length_m > length + 10.0
     assert np.max(jittery.grade) > 0.1
 
@@ -361,13 +362,13 @@ def test_corrupt_coordinate_is_dropped_and_counted() -> None:
     lat[100:103] = 0.0  # one corrupt fix, repeated on three points
     m, report = map_from_track(lat, lon, alt)
     assert report.position_outliers == 3
-    assert m.length_m == pytest.approx(GradeMap.from_track(*north_line()).length_m)
+    assert m.length_m == pytest.approx(map_from_track(*north_line())[0].length_m)
     gap = np.ones(lat.size, dtype=bool)
     gap[50:150] = False  # 1 km without a fix
     lat, lon, alt = north_line()
     m, report = map_from_track(lat[gap], lon[gap], alt[gap])
     assert report.position_outliers == 0
-    assert m.length_m == pytest.approx(GradeMap.from_track(lat, lon, alt).length_m)
+    assert m.length_m == pytest.approx(map_from_track(lat, lon, alt)[0].length_m)
 
 
 @pytest.mark.parametrize(
@@ -400,8 +401,8 @@ def test_corrupt_fixes_at_the_ends_and_in_runs_are_dropped(where: str, outliers:
         keep[100:106] = False
     m, report = map_from_track(lat, lon, alt)
     assert report.position_outliers == outliers
-    ref = GradeMap.from_track(*north_line(n=301))
-    clean = GradeMap.from_track(*(a[keep] for a in north_line(n=301)))
+    ref = map_from_track(*north_line(n=301))[0]
+    clean = map_from_track(*(a[keep] for a in north_line(n=301)))[0]
     assert m.length_m == pytest.approx(clean.length_m)
     assert m.length_m == pytest.approx(ref.length_m, abs=25.0)
 
@@ -451,7 +452,7 @@ def test_map_build_json_reports_what_was_dropped(tmp_path: Path, capsys) -> None
 def test_csv_round_trip(tmp_path: Path) -> None:
     lat, lon, alt = north_line(slope=0.03)
     alt = alt + 5.0 * np.sin(np.arange(lat.size) / 20.0)
-    m = GradeMap.from_track(lat, lon, alt)
+    m = map_from_track(lat, lon, alt)[0]
     path = tmp_path / "map.csv"
     save_grade_map(path, m)
     lines = path.read_text().splitlines()
@@ -732,3 +733,24 @@ def test_scalar_lookup_is_grade_at_and_dgrade_ds_at_bit_for_bit() -> None:
     for x in xs:
         assert gm.grade_and_slope_at(x) == (float(gm.grade_at(x)), float(gm.dgrade_ds_at(x)))
     assert all(math.isnan(v) for v in gm.grade_and_slope_at(math.nan))
+
+
+def test_the_lookup_imports_neither_the_builder_nor_file_reading() -> None:
+    """The estimator's map lookup is pure numpy: importing it loads no scipy (the
+    builder's smoothing), no builder or track reader, no CSV/XML and no vehicle_stack.io."""
+    import subprocess
+    import sys
+
+    code = "import sys, vehicle_stack.maps.grade_map; print(' '.join(sys.modules))"
+    loaded = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
+    banned = {"scipy", "csv", "xml", "can", "zenoh", "mcap", "vehicle_stack.io"}
+    banned |= {"vehicle_stack.maps.builder", "vehicle_stack.maps.tracks"}
+    assert "vehicle_stack.maps.grade_map" in loaded
+
+    def packages(m: str) -> set[str]:  # the module and the packages it is in
+        parts = m.split(".")
+        return {".".join(parts[: k + 1]) for k in range(len(parts))}
+
+    assert [m for m in loaded if packages(m) & banned] == []

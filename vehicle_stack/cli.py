@@ -257,7 +257,7 @@ def _cmd_map_build(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
 
     from vehicle_stack.io.map_files import save_grade_map
-    from vehicle_stack.maps.grade_map import build_map_report
+    from vehicle_stack.maps.builder import build_map_report
 
     held = {"auto": None, "yes": True, "no": False}[args.held_altitude]
     gm, report = build_map_report(

@@ -24,6 +24,7 @@ from scipy.ndimage import gaussian_filter1d
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.csvio import read_columns
 from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.maps.builder import map_from_altitude
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import VehicleParams
 from vehicle_stack.planning.route import Route
@@ -94,13 +95,13 @@ def survey_map(
 
     Elevation-model error is mostly smooth (correlated over hundreds of metres) with a
     small sample-to-sample part; the map is then built like any other, through the
-    smoothing of ``GradeMap.from_altitude``.
+    smoothing of ``map_from_altitude``.
     """
     s = np.arange(road.s_min, road.s_max, spacing_m)
     smooth = gaussian_filter1d(rng.normal(size=s.size), correlation_m / spacing_m, mode="wrap")
     smooth *= np.sqrt(rmse_m**2 - white_m**2) / smooth.std()
     z = np.asarray(road.altitude_at(s)) + smooth + rng.normal(0.0, white_m, size=s.size)
-    return GradeMap.from_altitude(s, z, spacing_m=5.0, smoothing_m=100.0)
+    return map_from_altitude(s, z, spacing_m=5.0, smoothing_m=100.0)
 
 
 PAPER_SIM_LENGTH_M = 3000.0
@@ -178,7 +179,7 @@ def _hilly_drive(seed: int) -> Scenario:
 def _flat(seed: int) -> Scenario:
     rng = np.random.default_rng(seed)
     s = np.arange(0.0, 6100.0, 5.0)
-    road = GradeMap.from_altitude(s, np.zeros_like(s), spacing_m=5.0, smoothing_m=0.0)
+    road = map_from_altitude(s, np.zeros_like(s), spacing_m=5.0, smoothing_m=0.0)
     route, dwell = traffic_route(6000.0, rng)
     return Scenario(
         "flat",

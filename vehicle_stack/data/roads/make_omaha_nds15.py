@@ -23,11 +23,12 @@ def main(argv: list[str]) -> int:
     if str(repo) not in sys.path:
         sys.path.insert(0, str(repo))
     from vehicle_stack.io.map_files import save_grade_map
-    from vehicle_stack.maps.grade_map import GradeMap, load_track
+    from vehicle_stack.maps.builder import map_from_track
+    from vehicle_stack.maps.tracks import load_track
 
     shared = Path(argv[1]) if len(argv) > 1 else repo.parent / "shared" / "data"
     lat, lon, alt = load_track(shared / "roads" / "driveplotr" / "nds_drive15.csv")
-    road = GradeMap.from_track(lat, lon, alt, spacing_m=SPACING_M, smoothing_m=SMOOTHING_M)
+    road = map_from_track(lat, lon, alt, spacing_m=SPACING_M, smoothing_m=SMOOTHING_M)[0]
     out = HERE / "omaha_nds15.csv"
     save_grade_map(out, road)
     print(f"{out}: {len(road.s_m)} samples, {road.length_m:.0f} m")
