@@ -48,10 +48,10 @@ def test_paper_ekf_agrees_with_filterpy_on_a_whole_drive() -> None:
     cfg = Config(estimator=EstimatorConfig(kind="ekf", map_matching=False, theta_updates=True))
     pipeline = Pipeline(cfg, Codec(load_profile("vehicle_stack")), gm, None)
     est = pipeline.estimator
-    assert est.ekf is not None and est.ekf.n == 2
+    assert est.filter is not None and est.filter.n == 2
     rec = Recorder(gm, cfg.estimator.noise, cfg.estimator.s0_m, 0.0, False, False, False)
     rec.ops = []
-    est.ekf = rec
+    est.filter = rec
     for frame in read_log(log):
         pipeline.process(frame)
 

@@ -154,7 +154,7 @@ def test_ekf_covariance_stays_symmetric_positive_definite() -> None:
         if k % 2 == 0:
             ekf.update_speed(10.0 + rng.normal(0, 0.05), 0.05)
         if k % 10 == 0:
-            ekf.update_theta(math.asin(gm.grade_at(100 + 0.1 * k)), 0.45, 0.005)
+            ekf.update_theta(math.asin(gm.grade_at(100 + 0.1 * k)), 0.45, lambda y, var: 0.005)
     assert np.allclose(ekf.P, ekf.P.T, atol=1e-12)
     assert np.all(np.linalg.eigvalsh(ekf.P) > 0)
 
@@ -197,7 +197,7 @@ def test_odometry_filter_learns_the_scale_from_fixes() -> None:
     eps_true, s_true = 0.005, 0.0
     for k in range(1, 50001):  # 50 Hz, 10 m/s, 1000 s
         s_true += 0.2
-        f.predict(0.2 * (1.0 + eps_true), 0.03, 0.02)
+        f.drive(0.2 * (1.0 + eps_true), 0.03, 0.02)
         if k % 250 == 0:  # a fix every 50 m, 2 m std
             f.update_position(s_true + rng.normal(0.0, 2.0) - f.x[0], 2.0)
     assert f.eps == pytest.approx(eps_true, rel=0.1)
@@ -205,7 +205,7 @@ def test_odometry_filter_learns_the_scale_from_fixes() -> None:
     # and where nothing corrects it, the covariance grows honestly with distance
     g = OdometryFilter(OdometryNoise(initial_eps_std=0.01), 0.0)
     for _ in range(5000):
-        g.predict(1.0, 0.03, 0.1)
+        g.drive(1.0, 0.03, 0.1)
     assert math.sqrt(g.P[0, 0]) == pytest.approx(0.01 * 5000.0, rel=0.05)
 
 
@@ -225,7 +225,7 @@ def test_odometry_filter_is_honest_about_correlated_fixes() -> None:
             err = rho * err + rng.normal(0.0, std * math.sqrt(1.0 - rho**2)) if k else 0.0
             for _ in range(20):  # 200 m at 10 m/s, 10 Hz
                 s_true += 1.0
-                f.predict(1.0, 0.02, 0.1)
+                f.drive(1.0, 0.02, 0.1)
             f.update_position(s_true + err - f.x[0], std, force=True, correlation=correlation)
             inside.append(abs(f.x[0] - s_true) <= 2.0 * math.sqrt(f.P[0, 0]))
         coverage[correlation] = float(np.mean(inside[50:]))

@@ -27,13 +27,13 @@ def test_chi_square_gating_is_counted_and_leaves_the_state_alone() -> None:
     feed(est, d, 0.0, 60.0)  # starts moving at 11 m/s: the filter starts at that speed
     assert est.gated["wheel_speed"] == 0
     updates = est.updates["wheel_speed"]
-    x_before = est.ekf.x.copy()
+    x_before = est.filter.x.copy()
     est.on_wheel_speed(60.0, 45.0)  # a 30 m/s spike
     assert est.gated["wheel_speed"] == 1
     assert est.updates["wheel_speed"] == updates + 1
     assert est.last_v_innovation is not None and not est.last_v_innovation.accepted
-    assert est.last_v_innovation.nis > est.ekf.gate
-    assert abs(est.ekf.x[1] - x_before[1]) < 0.05  # predicted to t = 60, not updated
+    assert est.last_v_innovation.nis > est.filter.gate
+    assert abs(est.filter.x[1] - x_before[1]) < 0.05  # predicted to t = 60, not updated
     feed(est, d, 60.001, 120.0)
     assert est.gated["wheel_speed"] == 1  # the good samples after it all pass
     assert abs(error(est, d, 119.9) - error(twin, d, 119.9)) < 0.05
@@ -102,8 +102,8 @@ def test_non_finite_inputs_are_rejected_and_change_nothing() -> None:
             dirty.on_wheel_speed(float(d.t[k]), math.inf)
             dirty.on_wheel_speed(math.nan, 10.0)
     assert dirty.rejected == {"non_finite_accel": 6, "non_finite_wheel_speed": 12}
-    assert np.array_equal(dirty.ekf.x, clean.ekf.x)  # bit for bit
-    assert np.array_equal(dirty.ekf.P, clean.ekf.P)
+    assert np.array_equal(dirty.filter.x, clean.filter.x)  # bit for bit
+    assert np.array_equal(dirty.filter.P, clean.filter.P)
 
 
 @pytest.mark.parametrize("kind", ["ekf", "map_odometry"])
@@ -138,11 +138,11 @@ def test_covariance_stays_symmetric_positive_definite_over_a_whole_drive() -> No
         if k % 2 == 0:
             est.on_wheel_speed(float(d.t[k]), float(d.v_wheel[k // 2]))
         if k % 10 == 0:
-            P = est.ekf.P
+            P = est.filter.P
             worst_asym = max(worst_asym, float(np.max(np.abs(P - P.T))))
             worst_eig = min(worst_eig, float(np.linalg.eigvalsh(P)[0]))
             checks += 1
-    assert checks > 2000 and est.ekf.n == 6
+    assert checks > 2000 and est.filter.n == 6
     assert worst_asym <= 1e-12
     assert worst_eig > 0.0
     assert est.updates["position_fix"] > 3

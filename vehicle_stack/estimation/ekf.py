@@ -35,12 +35,18 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from vehicle_stack.estimation.dead_reckoning import DeadReckoning
+from vehicle_stack.estimation.map_filter import (
+    CHI2_1DOF_999,
+    FilterState,
+    Innovation,
+    ThetaNoise,
+)
 from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.messages import EstimatorMode
 from vehicle_stack.model.vehicle import G
 
 Array = npt.NDArray[np.float64]
-
-CHI2_1DOF_999 = 10.827566170662733  # scipy.stats.chi2.ppf(0.999, 1)
 
 IDX_S, IDX_V = 0, 1
 
@@ -66,15 +72,11 @@ class EkfNoise:
                 raise ValueError(f"{name} must be >= 0")
 
 
-@dataclass(frozen=True)
-class Innovation:
-    y: float
-    s: float  # innovation variance
-    nis: float  # normalized innovation squared
-    accepted: bool
-
-
 class GradeMapEKF:
+    """The estimator's :class:`~vehicle_stack.estimation.map_filter.MapFilter` of the paper:
+    propagated in time by the accelerometer (Eq. 4), the wheel speed and theta_m as
+    measurements (Eq. 6); the wheel distance (``drive``) is not used."""
+
     def __init__(
         self,
         grade_map: GradeMap,
@@ -187,6 +189,35 @@ class GradeMapEKF:
         self.x[IDX_S] += self.x[IDX_V] * dt
         self.P = F @ self.P @ F.T + Q
 
+    def propagate(
+        self,
+        dt: float,
+        a_sensor: float | None,
+        accel_std: float,
+        no_accel_std: float,
+        max_step_s: float,
+    ) -> None:
+        """Eq. 4 over dt. Longer than ``max_step_s``: a gap in the inputs, bridged at
+        constant speed with an unknown acceleration of std ``no_accel_std`` (the distance
+        driven in it is not dropped), the reading applied to the last ``max_step_s`` only.
+        Without a reading (``a_sensor`` None): constant speed, a_sensor = g p(s) + b, the
+        speed's variance grown by (no_accel_std dt)^2."""
+        if dt > max_step_s:
+            self.bridge(dt - max_step_s, no_accel_std)
+            dt = max_step_s
+        if a_sensor is None:
+            p = float(self.map.grade_at(self.x[IDX_S]))
+            a_sensor = G * p + self.bias
+            self.P[IDX_V, IDX_V] += (no_accel_std * dt) ** 2
+        self.predict(dt, a_sensor, accel_std)
+
+    def start(self, v_mps: float) -> None:
+        """The filter starts at the first wheel speed."""
+        self.x[IDX_V] = v_mps
+
+    def drive(self, ds_m: float, wheel_std: float, dt: float) -> None:
+        """Nothing: the wheel speed is a measurement here (``update_speed``)."""
+
     # -- measurements --------------------------------------------------------------------
     def _update(self, y: float, H: Array, r: float, force: bool = False) -> Innovation:
         PHt = self.P @ H
@@ -223,8 +254,12 @@ class GradeMapEKF:
         self.P[:, IDX_S] = 0.0
         self.P[IDX_S, IDX_S] = var
 
-    def update_position(self, shift_m: float, std_m: float, force: bool = False) -> Innovation:
-        """A position fix: the true s is the estimate plus shift_m (std std_m)."""
+    def update_position(
+        self, shift_m: float, std_m: float, force: bool = False, correlation: float = 0.0
+    ) -> Innovation:
+        """A position fix: the true s is the estimate plus shift_m (std std_m). The fix's
+        ``correlation`` with the previous one is not used: the paper's EKF has no state for
+        a fix's error, so consecutive fixes count as independent."""
         H = np.zeros(self.n)
         H[IDX_S] = 1.0
         return self._update(shift_m, H, std_m**2, force)
@@ -246,7 +281,32 @@ class GradeMapEKF:
             h += self.bias / G
         return theta_m - h, H
 
-    def update_theta(self, theta_m: float, tau_s: float, theta_std: float) -> Innovation:
-        """theta_m = asin(p(s - v tau) + d) + b / g + eta_theta (Eqs. 6, 8)."""
+    def update_theta(self, theta_m: float, tau_s: float, theta_std: ThetaNoise) -> Innovation:
+        """theta_m = asin(p(s - v tau) + d) + b / g + eta_theta (Eqs. 6, 8), eta_theta of
+        std ``theta_std(y, H P H^T)``."""
         y, H = self.theta_residual(theta_m, tau_s)
-        return self._update(y, H, theta_std**2)
+        std = theta_std(y, float(H @ self.P @ H))
+        return self._update(y, H, std**2)
+
+    # -- the estimate --------------------------------------------------------------------
+    def mode(self, wheels_stale: bool) -> EstimatorMode:
+        """Predicting only while the wheel speeds are stale."""
+        return EstimatorMode.EKF_PREDICT_ONLY if wheels_stale else EstimatorMode.EKF
+
+    def state_at(
+        self, t: float, t_predicted: float | None, odometer: DeadReckoning, wheel_var: float
+    ) -> FilterState | None:
+        """[s, v] predicted from ``t_predicted`` to t at constant speed (None before the
+        first prediction); the odometer is not used."""
+        if t_predicted is None:
+            return None
+        x, P = self.x, self.P
+        dt = max(t - t_predicted, 0.0)
+        p_ss = P[0, 0] + 2 * dt * P[0, 1] + dt * dt * P[1, 1]
+        return FilterState(
+            float(x[0] + x[1] * dt),
+            float(x[1]),
+            float(p_ss),
+            float(P[0, 1] + dt * P[1, 1]),
+            float(P[1, 1]),
+        )

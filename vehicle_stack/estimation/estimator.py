@@ -1,8 +1,10 @@
-"""Timing around the EKF: which sample predicts, which updates, what is stale.
+"""Timing around the map-aided filter: which sample predicts, which updates, what is stale.
 
-The IMU drives the prediction (each reading is the mean acceleration over the period that
-just ended); wheel speeds update v_m at their rate and, through the inclination meter,
-theta_m every ``theta_every`` samples. Velocity integration runs beside it on the same
+The filter is the paper's EKF or map odometry, driven through one interface
+(map_filter.MapFilter). The IMU drives the EKF's prediction (each reading is the mean
+acceleration over the period that just ended); wheel speeds update v_m at their rate and,
+through the inclination meter, theta_m every ``theta_every`` samples; map odometry is
+driven by the wheel distance instead. Velocity integration runs beside it on the same
 wheel speeds. Stale wheel speeds leave the filter predicting only (flagged); a stale IMU
 makes the prediction assume constant speed with a larger process noise (flagged).
 Non-finite samples are refused and counted. With ``start = "global"`` no position is
@@ -18,14 +20,14 @@ from dataclasses import dataclass, field
 
 from vehicle_stack.config import EstimatorConfig
 from vehicle_stack.estimation.dead_reckoning import DeadReckoning
-from vehicle_stack.estimation.ekf import GradeMapEKF, Innovation
+from vehicle_stack.estimation.ekf import GradeMapEKF
+from vehicle_stack.estimation.map_filter import Innovation, MapFilter
 from vehicle_stack.estimation.map_matching import Fix, GradeProfileMatcher
 from vehicle_stack.estimation.noise import WhiteNoiseMonitor
 from vehicle_stack.estimation.odometry_filter import OdometryFilter
 from vehicle_stack.estimation.preprocessing import InclinationMeter
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import Estimate, EstimatorMode
-from vehicle_stack.model.vehicle import G
 
 
 @dataclass
@@ -35,9 +37,9 @@ class Estimator:
     imu_rate_hz: float
     wheel_rate_hz: float
     dead_reckoning: DeadReckoning = field(init=False)
-    ekf: GradeMapEKF | None = field(init=False)
+    filter: MapFilter | None = field(init=False)  # the EKF or map odometry (None: neither)
     meter: InclinationMeter = field(init=False)
-    t: float | None = None  # time the EKF state refers to
+    t: float | None = None  # time the filter was propagated to
     t_imu: float = -math.inf
     t_wheel: float = -math.inf
     a_last: float | None = None
@@ -49,7 +51,6 @@ class Estimator:
     left_map: int = 0
     gate_recoveries: int = 0
     matcher: GradeProfileMatcher | None = field(default=None, init=False)
-    odo: OdometryFilter | None = field(default=None, init=False)
     last_fix: Fix | None = None
     located: bool = field(default=True, init=False)  # False: start = "global", not found yet
     rejected: Counter[str] = field(default_factory=Counter)  # inputs refused (non-finite)
@@ -59,9 +60,9 @@ class Estimator:
     def __post_init__(self) -> None:
         cfg = self.config
         self.dead_reckoning = DeadReckoning(s_m=cfg.s0_m)
-        self.ekf = None
+        self.filter = None
         if self.grade_map is not None and cfg.kind == "ekf":
-            self.ekf = GradeMapEKF(
+            self.filter = GradeMapEKF(
                 self.grade_map,
                 cfg.noise,
                 cfg.s0_m,
@@ -70,9 +71,10 @@ class Estimator:
                 estimate_grade_error=cfg.estimate_grade_error,
             )
         if self.grade_map is not None and cfg.kind == "map_odometry":
-            self.odo = OdometryFilter(cfg.odometry, cfg.s0_m)
-        uses_map = self.ekf is not None or self.odo is not None
-        if uses_map and self.grade_map is not None and (cfg.map_matching or self.odo):
+            self.filter = OdometryFilter(cfg.odometry, cfg.s0_m)
+        # map odometry has nothing but the matcher's fixes to correct it
+        uses_fixes = cfg.map_matching or cfg.kind == "map_odometry"
+        if self.grade_map is not None and self.filter is not None and uses_fixes:
             self.matcher = GradeProfileMatcher(self.grade_map, cfg.matching)
         self.meter = InclinationMeter(cfg.lowpass_cutoff_hz, self.imu_rate_hz, self.wheel_rate_hz)
         self.accel_noise = WhiteNoiseMonitor(cfg.initial_accel_std_mps2, cfg.accel_std_floor_mps2)
@@ -84,8 +86,8 @@ class Estimator:
         self._fix_rejections = 0
         self.located = cfg.start == "known" or not self.map_aided
         self._candidate_offset_m: float | None = None  # first global match, to be confirmed
-        self._ekf_started = False  # the EKF predicts from the first wheel speed on
-        self._last_fix_odo = -math.inf  # odometer at the last fix taken (map odometry)
+        self._started = False  # the filter predicts from the first wheel speed on
+        self._last_fix_odo = -math.inf  # odometer at the last fix taken (fix correlation)
 
     def _bias_correction(self, t: float) -> float:
         """The paper's calibrated bias b(t) = b0 + b1 t (only without the bias state)."""
@@ -95,30 +97,20 @@ class Estimator:
         return b0 + b1 * t
 
     def _predict_to(self, t: float, a_sensor: float | None) -> None:
-        ekf = self.ekf
-        if ekf is None or self.t is None or not self._ekf_started:
+        """Propagate the filter to t (a_sensor None: no accelerometer reading); a gap
+        longer than max_predict_s is bridged without one (MapFilter.propagate)."""
+        filt = self.filter
+        if filt is None or self.t is None or not self._started:
             self.t = t if self.t is None else max(self.t, t)
             return
         dt = t - self.t
         if dt <= 0.0:
             return
-        if dt > self.config.max_predict_s:
-            # a gap in the inputs: bridge it at constant speed with the process noise of an
-            # unknown acceleration (the distance driven in it is not dropped), and apply
-            # the new sample's acceleration to the last max_predict_s only
-            ekf.bridge(dt - self.config.max_predict_s, self.config.no_imu_accel_std_mps2)
-            dt = self.config.max_predict_s
-        self._predict_step(dt, a_sensor)
+        cfg = self.config
+        filt.propagate(
+            dt, a_sensor, self.accel_noise.std, cfg.no_imu_accel_std_mps2, cfg.max_predict_s
+        )
         self.t = t
-
-    def _predict_step(self, dt: float, a_sensor: float | None) -> None:
-        ekf = self.ekf
-        assert ekf is not None
-        if a_sensor is None:  # no accelerometer: constant speed, larger process noise
-            p = float(ekf.map.grade_at(ekf.x[0]))
-            a_sensor = G * p + ekf.bias
-            ekf.P[1, 1] += (self.config.no_imu_accel_std_mps2 * dt) ** 2
-        ekf.predict(dt, a_sensor, self.accel_noise.std)
 
     def imu_stale(self, t: float) -> bool:
         return t - self.t_imu > self.config.stale_after_s
@@ -157,52 +149,44 @@ class Estimator:
         dr.update(t, v_m)
         self.t_wheel = max(self.t_wheel, t)
         self.wheel_samples += 1
-        if self.odo is not None:
-            if t_before is not None and t > t_before:
-                std = self.wheel_noise.std
-                gap = t - t_before
-                if gap > self.config.stale_after_s:
-                    # bridged by the trapezoid: its mean speed is off by up to |dv| / 2 and,
-                    # with an unknown acceleration of no_imu_accel_std in the gap, by about
-                    # that times gap / 2 more (each uniform)
-                    a_std = self.config.no_imu_accel_std_mps2
-                    uniform = 2.0 * math.sqrt(3.0)  # std of a uniform error of half-width x
-                    std = math.hypot(std, (v_m - v_before) / uniform, a_std * gap / uniform)
-                self.odo.predict(dr.s_m - s_before, std, t - t_before)
-            self.meter.speed(t, v_m)
-            theta = self.meter.theta
-            if theta is not None and self._theta_due(t, self.odo.x[0]):
-                self._match(theta, v_m)
+        filt = self.filter
+        if filt is None:
             return
-        ekf = self.ekf
-        if ekf is None:
-            return
-        if not self._ekf_started:  # first wheel speed: start the filter at its speed
-            ekf.x[1] = v_m
+        if t_before is not None and t > t_before:
+            std = self.wheel_noise.std
+            gap = t - t_before
+            if gap > self.config.stale_after_s:
+                # bridged by the trapezoid: its mean speed is off by up to |dv| / 2 and,
+                # with an unknown acceleration of no_imu_accel_std in the gap, by about
+                # that times gap / 2 more (each uniform)
+                a_std = self.config.no_imu_accel_std_mps2
+                uniform = 2.0 * math.sqrt(3.0)  # std of a uniform error of half-width x
+                std = math.hypot(std, (v_m - v_before) / uniform, a_std * gap / uniform)
+            filt.drive(dr.s_m - s_before, std, t - t_before)
+        if not self._started:  # first wheel speed: start the filter at its speed
+            filt.start(v_m)
             self.t = t
-            self._ekf_started = True
+            self._started = True
         self._predict_to(t, None if self.imu_stale(t) else self.a_last)
         force = self._speed_rejections >= self.config.gate_recovery
-        self.last_v_innovation = inn = ekf.update_speed(v_m, self.wheel_noise.std, force)
-        self._speed_rejections = 0 if inn.accepted and not force else self._speed_rejections + 1
-        if force:
-            self._speed_rejections = 0
-            self.gate_recoveries += 1
-        self._count("wheel_speed", inn)
+        inn = filt.update_speed(v_m, self.wheel_noise.std, force)
+        if inn is not None:
+            self.last_v_innovation = inn
+            self._speed_rejections = 0 if inn.accepted and not force else self._speed_rejections + 1
+            if force:
+                self._speed_rejections = 0
+                self.gate_recoveries += 1
+            self._count("wheel_speed", inn)
         self.meter.speed(t, v_m)
         theta = self.meter.theta
-        if theta is not None and self._theta_due(t, ekf.x[0]):
-            self._match(theta, v_m)
-            if not self.config.theta_updates or not self.located:
-                return
-            sensor_std = self.meter.noise_std(
-                self.accel_noise.std, self.wheel_noise.std, self._theta_period_s
-            )
-            theta_std = self._theta_std(theta, sensor_std)
-            self.last_theta_innovation = inn = ekf.update_theta(
-                theta, self.meter.delay_s, theta_std
-            )
-            self._count("theta", inn)
+        if theta is None or not self._theta_due(t, filt.x[0]):
+            return
+        self._match(theta, v_m)
+        if self.config.theta_updates and self.located:
+            inn = filt.update_theta(theta, self.meter.delay_s, self._theta_std)
+            if inn is not None:
+                self.last_theta_innovation = inn
+                self._count("theta", inn)
 
     def _theta_due(self, t: float, s: float) -> bool:
         """An inclination sample is taken now (IMU fresh, every theta_every-th wheel
@@ -219,7 +203,7 @@ class Estimator:
 
         Fixes are gated like any measurement; after ``gate_recovery_fixes`` rejected in a
         row the next one is taken anyway (the filter, not the map, is then wrong)."""
-        filt = self.ekf if self.ekf is not None else self.odo
+        filt = self.filter
         if self.matcher is None or filt is None:
             return
         odo = self.dead_reckoning.s_m
@@ -232,19 +216,16 @@ class Estimator:
             if fix is not None:
                 self.last_fix = fix
                 force = self._fix_rejections >= self.config.gate_recovery_fixes
-                if isinstance(filt, OdometryFilter):
-                    # windows this far apart share this much of their road and noise
-                    window = self.config.matching.window_m
-                    rho = max(0.0, 1.0 - (odo - self._last_fix_odo) / window)
-                    inn = filt.update_position(fix.shift_m, fix.std_m, force, rho)
-                    if inn.accepted:  # f is that of the last fix taken
-                        self._last_fix_odo = odo
-                else:
-                    inn = filt.update_position(fix.shift_m, fix.std_m, force)
+                # windows this far apart share this much of their road and noise
+                window = self.config.matching.window_m
+                rho = max(0.0, 1.0 - (odo - self._last_fix_odo) / window)
+                inn = filt.update_position(fix.shift_m, fix.std_m, force, rho)
+                if inn.accepted:  # the correlation is with the last fix taken
+                    self._last_fix_odo = odo
                 self._fix_rejections = 0 if inn.accepted else self._fix_rejections + 1
                 self._count("position_fix", inn)
 
-    def _locate(self, odo: float, filt: GradeMapEKF | OdometryFilter) -> None:
+    def _locate(self, odo: float, filt: MapFilter) -> None:
         """Global start: a whole-map match of the inclination window; a position is taken
         once two matches in a row (``every_m`` apart) agree on where the odometer started."""
         assert self.matcher is not None
@@ -263,13 +244,14 @@ class Estimator:
         self._last_fix_odo = odo
         self.located = True
 
-    def _theta_std(self, theta: float, sensor_std: float) -> float:
-        """theta_m noise per update: covariance matching on the innovations (the map's
+    def _theta_std(self, y: float, h_p_h: float) -> float:
+        """theta_m noise per update (map_filter.ThetaNoise), from its innovation y of
+        variance h_p_h before the noise: covariance matching on the innovations (the map's
         error is not known in advance), never below the sensors' own share."""
-        ekf = self.ekf
-        assert ekf is not None
-        y, H = ekf.theta_residual(theta, self.meter.delay_s)
-        excess = y * y - float(H @ ekf.P @ H)
+        sensor_std = self.meter.noise_std(
+            self.accel_noise.std, self.wheel_noise.std, self._theta_period_s
+        )
+        excess = y * y - h_p_h
         inflation = self.meter.inflation(self._theta_period_s)
         n = min(self._theta_samples + 1, self.config.theta_window)
         sample = min(max(excess / inflation, 0.0), 25.0 * self._theta_var)
@@ -285,7 +267,7 @@ class Estimator:
     @property
     def map_aided(self) -> bool:
         """A map-aided estimate (EKF or map odometry) is running beside dead reckoning."""
-        return self.ekf is not None or self.odo is not None
+        return self.filter is not None
 
     def degraded(self, t: float) -> tuple[str, ...]:
         """What the estimate is missing at t (empty: nothing): stale wheel speeds or IMU
@@ -302,45 +284,28 @@ class Estimator:
         return tuple(flags)
 
     def mode(self, t: float) -> EstimatorMode:
-        if not self.map_aided or not self.located:
+        if self.filter is None or not self.located:
             return EstimatorMode.DEAD_RECKONING  # the odometer only: no map position yet
-        if self.odo is not None:
-            return EstimatorMode.MAP_ODOMETRY
-        assert self.ekf is not None
-        if self.wheels_stale(t):
-            return EstimatorMode.EKF_PREDICT_ONLY
-        return EstimatorMode.EKF
+        return self.filter.mode(self.wheels_stale(t))
 
     def estimate(self, t: float) -> Estimate:
         """The state extrapolated to t (no change to the filter)."""
-        if self.odo is not None and self.dead_reckoning.t is not None:
-            v = self.dead_reckoning.v_mps / (1.0 + self.odo.eps)
-            dt = max(t - self.dead_reckoning.t, 0.0)
-            var_v = self.wheel_noise.std**2
-            return Estimate(
-                t,
-                float(self.odo.x[0]) + v * dt,
-                v,
-                self._position_var(float(self.odo.P[0, 0]) + var_v * dt * dt),
-                math.nan,
-                var_v,
-                self.mode(t),
-            )
-        if self.ekf is None or self.t is None:
-            dr = self.dead_reckoning
+        dr = self.dead_reckoning
+        filt = self.filter
+        state = None
+        if filt is not None:
+            state = filt.state_at(t, self.t, dr, self.wheel_noise.std**2)
+        if state is None:
             return Estimate(
                 t, dr.position_at(t), dr.v_mps, math.nan, math.nan, math.nan, self.mode(t)
             )
-        x, P = self.ekf.x, self.ekf.P
-        dt = max(t - self.t, 0.0)
-        p_ss = P[0, 0] + 2 * dt * P[0, 1] + dt * dt * P[1, 1]
         return Estimate(
             t,
-            float(x[0] + x[1] * dt),
-            float(x[1]),
-            self._position_var(float(p_ss)),
-            float(P[0, 1] + dt * P[1, 1]),
-            float(P[1, 1]),
+            state.s_m,
+            state.v_mps,
+            self._position_var(state.p_ss),
+            state.p_sv,
+            state.p_vv,
             self.mode(t),
         )
 

@@ -27,11 +27,19 @@ Joseph-form updates.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle_stack.estimation.ekf import CHI2_1DOF_999, Innovation
+from vehicle_stack.estimation.dead_reckoning import DeadReckoning
+from vehicle_stack.estimation.map_filter import (
+    CHI2_1DOF_999,
+    FilterState,
+    Innovation,
+    ThetaNoise,
+)
+from vehicle_stack.messages import EstimatorMode
 
 
 @dataclass(frozen=True)
@@ -50,6 +58,11 @@ class OdometryNoise:
 
 
 class OdometryFilter:
+    """The estimator's :class:`~vehicle_stack.estimation.map_filter.MapFilter` of map
+    odometry: driven by the wheel distance, corrected by position fixes; the accelerometer,
+    the wheel speed as a measurement and theta_m are not used (theta_m feeds only the
+    matcher's inclination profile)."""
+
     n = 3
 
     def __init__(self, noise: OdometryNoise, s0_m: float) -> None:
@@ -61,7 +74,20 @@ class OdometryFilter:
     def eps(self) -> float:
         return float(self.x[1])
 
-    def predict(self, ds_m: float, wheel_std: float, dt: float) -> None:
+    def start(self, v_mps: float) -> None:
+        """Nothing: the state has no speed."""
+
+    def propagate(
+        self,
+        dt: float,
+        a_sensor: float | None,
+        accel_std: float,
+        no_accel_std: float,
+        max_step_s: float,
+    ) -> None:
+        """Nothing: the accelerometer is not in the process (the wheels drive it)."""
+
+    def drive(self, ds_m: float, wheel_std: float, dt: float) -> None:
         """Drive the odometer distance ds_m (wheel noise wheel_std over dt seconds)."""
         if ds_m <= 0.0 and dt <= 0.0:
             return
@@ -80,6 +106,16 @@ class OdometryFilter:
         self.P[:, [0, 2]] = 0.0
         self.P[0, 0] = self.P[2, 2] = var
         self.P[0, 2] = self.P[2, 0] = -var  # e_s = f_lock, e_f = -f_lock
+
+    def update_speed(self, v_m: float, wheel_std: float, force: bool = False) -> Innovation | None:
+        """None: the wheel speeds drive the process (``drive``), they are no measurement."""
+        return None
+
+    def update_theta(
+        self, theta_m: float, tau_s: float, theta_std: ThetaNoise
+    ) -> Innovation | None:
+        """None: theta_m is not a measurement of this filter."""
+        return None
 
     def update_position(
         self, shift_m: float, std_m: float, force: bool = False, correlation: float = 0.0
@@ -107,3 +143,25 @@ class OdometryFilter:
         self.x = x + K * y
         self.P = IKH @ P @ IKH.T + white * np.outer(K, K)
         return Innovation(y, s_var, nis, True)
+
+    def mode(self, wheels_stale: bool) -> EstimatorMode:
+        """Map odometry, whether the wheel speeds are stale or not."""
+        return EstimatorMode.MAP_ODOMETRY
+
+    def state_at(
+        self, t: float, t_predicted: float | None, odometer: DeadReckoning, wheel_var: float
+    ) -> FilterState | None:
+        """s at the odometer's last wheel speed, extrapolated to t at that speed over
+        1 + eps (variance ``wheel_var``, p_sv unknown); None before the first wheel speed.
+        ``t_predicted`` is not used."""
+        if odometer.t is None:
+            return None
+        v = odometer.v_mps / (1.0 + self.eps)
+        dt = max(t - odometer.t, 0.0)
+        return FilterState(
+            float(self.x[0]) + v * dt,
+            v,
+            float(self.P[0, 0]) + wheel_var * dt * dt,
+            math.nan,
+            wheel_var,
+        )
