@@ -45,9 +45,10 @@ from vehicle_stack.messages import CommandMode, Estimate
 from vehicle_stack.model.vehicle import traction_energy_kwh
 from vehicle_stack.planning import dp
 from vehicle_stack.planning.reference import Plan, References
+from vehicle_stack.sim import bus_layout as bus
 from vehicle_stack.sim.faults import Delivery, Fault, FaultInjector
 from vehicle_stack.sim.plant import grade_lookup, plant_step
-from vehicle_stack.sim.run import PLANT_DT
+from vehicle_stack.sim.run import PLANT_DT, steps_per_sample
 from vehicle_stack.sim.scenarios import (
     SCENARIOS,
     Scenario,
@@ -64,7 +65,6 @@ POSITION_SOURCES = ("estimate", "truth", "dead_reckoning")
 URBAN_ROUTE = "urban-12km"
 DEFAULT_GAMMA = 10.0
 STOP_NEAR_END_M = 50.0
-WHEEL_NAMES = ("WHEEL_SPEED_FL", "WHEEL_SPEED_FR", "WHEEL_SPEED_RL", "WHEEL_SPEED_RR")
 
 
 def urban_scenario(seed: int) -> Scenario:
@@ -244,9 +244,9 @@ def run_closed_loop(
     rng_imu = np.random.default_rng([scenario.seed, 0xC105ED, 1])
     rng_wheel = np.random.default_rng([scenario.seed, 0xC105ED, 2])
     rng_jitter = np.random.default_rng([scenario.seed, 0xC105ED, 3])
-    imu_every = max(1, round(1.0 / (m.imu_rate_hz * PLANT_DT)))
-    wheel_every = max(1, round(1.0 / (m.wheel_rate_hz * PLANT_DT)))
-    ref_every = max(1, round(1.0 / (m.ref_rate_hz * PLANT_DT)))
+    imu_every = steps_per_sample(m.imu_rate_hz)
+    wheel_every = steps_per_sample(m.wheel_rate_hz)
+    ref_every = steps_per_sample(m.ref_rate_hz)
     jitter = m.timestamp_jitter_s
     start = scenario.start_time
 
@@ -289,26 +289,25 @@ def run_closed_loop(
         kk = k + 1
         if kk % imu_every == 0:
             a_s = accelerometer(m, np.array([t_end]), np.array([a]), np.array([g]), rng_imu)
-            ts_f = stamp(t_end, 0.001)
-            vals = {"ACCEL_LONG": inject.accel(t_end, float(a_s[0])), "ACCEL_VERT": 9.81}
-            frame = codec.frame("VS_IMU", vals, counters[0], ts_f)
-            step_frames.append((ts_f, 1, Delivery("imu", frame)))
+            ts_f = stamp(t_end, bus.IMU.latency_s)
+            vals = bus.imu_signals(inject.accel(t_end, float(a_s[0])))
+            frame = codec.frame(bus.IMU.message, vals, counters[0], ts_f)
+            step_frames.append((ts_f, bus.IMU.order, Delivery("imu", frame)))
             counters[0] += 1
         if kk % wheel_every == 0:
             w = inject.wheels(t_end, wheel_speeds(m, np.array([v]), rng_wheel)[0], u)
-            ts_f = stamp(t_end, 0.003)
-            vals = dict(zip(WHEEL_NAMES, (float(x) for x in w), strict=True))
-            frame = codec.frame("VS_WHEEL_SPEEDS", vals, counters[1], ts_f)
-            step_frames.append((ts_f, 0, Delivery("wheel", frame)))
+            ts_f = stamp(t_end, bus.WHEELS.latency_s)
+            vals = bus.wheel_signals(float(x) for x in w)
+            frame = codec.frame(bus.WHEELS.message, vals, counters[1], ts_f)
+            step_frames.append((ts_f, bus.WHEELS.order, Delivery("wheel", frame)))
             counters[1] += 1
         if kk % ref_every == 0:
-            ts_f = stamp(t_end, 0.005)
-            vals = {"REF_DISTANCE": s, "REF_SPEED": v, "REF_VALID": 1}
-            frame = codec.frame("VS_REF_POSITION", vals, counters[2], ts_f)
-            step_frames.append((ts_f, 2, Delivery("ref", frame)))
+            ts_f = stamp(t_end, bus.REFERENCE.latency_s)
+            vals = bus.reference_signals(s, v)
+            frame = codec.frame(bus.REFERENCE.message, vals, counters[2], ts_f)
+            step_frames.append((ts_f, bus.REFERENCE.order, Delivery("ref", frame)))
             counters[2] += 1
-        step_frames.sort(key=lambda f: (f[0], f[1]))
-        delivered = inject.frames(t_end, start + t_end, [d for _, _, d in step_frames])
+        delivered = inject.frames(t_end, start + t_end, bus.in_bus_order(step_frames))
         for frame in delivered:
             if t0_abs is None:
                 t0_abs = frame.timestamp

@@ -9,6 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vehicle_stack.can.codec import Codec
+from vehicle_stack.sim import bus_layout as bus
 from vehicle_stack.sim.driver import CycleDriver, RouteDriver
 from vehicle_stack.sim.plant import grade_lookup, plant_step
 from vehicle_stack.sim.scenarios import Scenario
@@ -18,6 +19,11 @@ Array = npt.NDArray[np.float64]
 
 PLANT_DT = 0.01  # s: plant and IMU sample period
 DRIVER_DT = 0.1  # s: the driver updates its force at 10 Hz
+
+
+def steps_per_sample(rate_hz: float) -> int:
+    """Plant steps between two samples of a sensor at rate_hz (at least 1)."""
+    return max(1, round(1.0 / (rate_hz * PLANT_DT)))
 
 
 @dataclass(frozen=True)
@@ -88,30 +94,24 @@ def sensor_frames(scenario: Scenario, truth: Truth, codec: Codec) -> list[can.Me
     n = truth.t.size
     frames: list[tuple[float, int, can.Message]] = []
 
-    imu_every = max(1, round(1.0 / (m.imu_rate_hz * PLANT_DT)))
-    idx = np.arange(0, n, imu_every)
+    def stamped(stream: bus.Stream, idx: npt.NDArray[np.intp]) -> Array:
+        return _stamps(
+            truth.t[idx], stream.latency_s, m.timestamp_jitter_s, rng, scenario.start_time
+        )
+
+    def put(stream: bus.Stream, stamps: Array, values: list[dict[str, float]]) -> None:
+        for k, (ts, vals) in enumerate(zip(stamps, values, strict=True)):
+            frames.append((ts, stream.order, codec.frame(stream.message, vals, k, ts)))
+
+    idx = np.arange(0, n, steps_per_sample(m.imu_rate_hz))
     a_sensor = accelerometer(m, truth.t[idx], truth.a[idx], truth.grade[idx], rng)
-    stamps = _stamps(truth.t[idx], 0.001, m.timestamp_jitter_s, rng, scenario.start_time)
-    for k, (ts, a) in enumerate(zip(stamps, a_sensor, strict=True)):
-        vals = {"ACCEL_LONG": a, "ACCEL_VERT": 9.81}
-        frames.append((ts, 1, codec.frame("VS_IMU", vals, k, ts)))
+    put(bus.IMU, stamped(bus.IMU, idx), [bus.imu_signals(a) for a in a_sensor])
 
-    wheel_every = max(1, round(1.0 / (m.wheel_rate_hz * PLANT_DT)))
-    idx = np.arange(0, n, wheel_every)
+    idx = np.arange(0, n, steps_per_sample(m.wheel_rate_hz))
     w = wheel_speeds(m, truth.v[idx], rng)
-    stamps = _stamps(truth.t[idx], 0.003, m.timestamp_jitter_s, rng, scenario.start_time)
-    names = ("WHEEL_SPEED_FL", "WHEEL_SPEED_FR", "WHEEL_SPEED_RL", "WHEEL_SPEED_RR")
-    for k, ts in enumerate(stamps):
-        vals = dict(zip(names, w[k], strict=True))
-        frames.append((ts, 0, codec.frame("VS_WHEEL_SPEEDS", vals, k, ts)))
+    put(bus.WHEELS, stamped(bus.WHEELS, idx), [bus.wheel_signals(row) for row in w])
 
-    ref_every = max(1, round(1.0 / (m.ref_rate_hz * PLANT_DT)))
-    idx = np.arange(0, n, ref_every)
-    stamps = _stamps(truth.t[idx], 0.005, m.timestamp_jitter_s, rng, scenario.start_time)
-    for k, (ts, i) in enumerate(zip(stamps, idx, strict=True)):
-        vals = {"REF_DISTANCE": truth.s[i], "REF_SPEED": truth.v[i], "REF_VALID": 1}
-        frames.append((ts, 2, codec.frame("VS_REF_POSITION", vals, k, ts)))
-
-    frames.sort(key=lambda f: (f[0], f[1]))
-    out = [f[2] for f in frames]
-    return out
+    idx = np.arange(0, n, steps_per_sample(m.ref_rate_hz))
+    refs = [bus.reference_signals(truth.s[i], truth.v[i]) for i in idx]
+    put(bus.REFERENCE, stamped(bus.REFERENCE, idx), refs)
+    return bus.in_bus_order(frames)
