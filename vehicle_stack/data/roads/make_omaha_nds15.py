@@ -28,7 +28,7 @@ def main(argv: list[str]) -> int:
 
     shared = Path(argv[1]) if len(argv) > 1 else repo.parent / "shared" / "data"
     lat, lon, alt = load_track(shared / "roads" / "driveplotr" / "nds_drive15.csv")
-    road = map_from_track(lat, lon, alt, spacing_m=SPACING_M, smoothing_m=SMOOTHING_M)[0]
+    road, _ = map_from_track(lat, lon, alt, spacing_m=SPACING_M, smoothing_m=SMOOTHING_M)
     out = HERE / "omaha_nds15.csv"
     save_grade_map(out, road)
     print(f"{out}: {len(road.s_m)} samples, {road.length_m:.0f} m")
