@@ -12,31 +12,32 @@ from vehicle_stack.io.csvio import MAP_WORDING, TABLE_WORDING, read_table
 from vehicle_stack.io.map_files import load_grade_map
 from vehicle_stack.io.route_files import load_plan, load_route
 
-# the bad s_m (5 after 10) is on line 6
-ROUTE = "# a route\ns_m,v_max_mps\n0,10\n\n10,5\n5,5\n"
-MAP = "# a map\ns_m,altitude_m,grade\n0,1,0\n\n10,1,0\n5,1,0\n"
-PLAN = "s_m,v_ref_mps\n\n0,1\n# a comment\n10,2\n5,2\n"
+# the bad s_m (5 after 10) is on line 6 of each file
+DECREASING = [
+    (
+        load_route,
+        "# a route\ns_m,v_max_mps\n0,10\n\n10,5\n5,5\n",
+        r": line 6: s_m does not increase$",
+    ),
+    (
+        load_plan,
+        "s_m,v_ref_mps\n\n0,1\n# a comment\n10,2\n5,2\n",
+        r": line 6: s_m does not increase$",
+    ),
+    (
+        load_grade_map,
+        "# a map\ns_m,altitude_m,grade\n0,1,0\n\n10,1,0\n5,1,0\n",
+        ":6: s_m must be strictly",
+    ),
+]
 
 
-def test_route_names_the_real_line_of_a_decreasing_s(tmp_path: Path) -> None:
-    path = tmp_path / "route.csv"
-    path.write_text(ROUTE)
-    with pytest.raises(InputError, match=r"route\.csv: line 6: s_m does not increase$"):
-        load_route(path)
-
-
-def test_plan_names_the_real_line_of_a_decreasing_s(tmp_path: Path) -> None:
-    path = tmp_path / "plan.csv"
-    path.write_text(PLAN)
-    with pytest.raises(InputError, match=r"plan\.csv: line 6: s_m does not increase$"):
-        load_plan(path)
-
-
-def test_grade_map_names_the_real_line_of_a_decreasing_s(tmp_path: Path) -> None:
-    path = tmp_path / "map.csv"
-    path.write_text(MAP)
-    with pytest.raises(InputError, match=r"map\.csv:6: s_m must be strictly increasing"):
-        load_grade_map(path)
+@pytest.mark.parametrize(("load", "text", "where"), DECREASING, ids=["route", "plan", "map"])
+def test_a_decreasing_s_names_its_real_line(tmp_path: Path, load, text: str, where: str) -> None:
+    path = tmp_path / "table.csv"
+    path.write_text(text)
+    with pytest.raises(InputError, match=r"table\.csv" + where):
+        load(path)
 
 
 def test_missing_column_names_the_header_line(tmp_path: Path) -> None:
