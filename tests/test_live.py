@@ -17,10 +17,10 @@ from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.logs import read_log
-from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_route
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.planning.reference import References
-from vehicle_stack.planning.route import Route
 from vehicle_stack.stack.live import bus_health, open_bus, run_loop
 from vehicle_stack.stack.pipeline import Pipeline
 
@@ -31,8 +31,8 @@ def _paper_pipeline(
     publish: object = None, monitor: BusMonitor | None = None
 ) -> tuple[Codec, Pipeline]:
     codec = Codec(load_profile("vehicle_stack"))
-    gm = GradeMap.load_csv(REPLAY / "paper-sim.map.csv")
-    refs = References(Route.load_csv(REPLAY / "paper-sim.route.csv"), gm)
+    gm = load_grade_map(REPLAY / "paper-sim.map.csv")
+    refs = References(load_route(REPLAY / "paper-sim.route.csv"), gm)
     health = bus_health(monitor) if monitor is not None else None
     pipeline = Pipeline(Config(), codec, gm, refs, publish=publish, bus_health=health)  # type: ignore[arg-type]
     return codec, pipeline

@@ -26,9 +26,9 @@ from typing import Any
 import numpy as np
 
 from vehicle_stack.bench import benchlib
+from vehicle_stack.io.plan_inputs import load_inputs
 from vehicle_stack.model.vehicle import VehicleParams, gravity_force, rolling_resistance
 from vehicle_stack.planning import dp
-from vehicle_stack.planning.inputs import load_inputs
 
 GAMMA = 10.0
 N_INPUTS = 61

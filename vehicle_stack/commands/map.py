@@ -39,7 +39,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     """``map build``."""
     import numpy as np
 
-    from vehicle_stack.maps.grade_map import build_map_report
+    from vehicle_stack.io.map_files import save_grade_map
+    from vehicle_stack.maps.builder import build_map_report
 
     held = {"auto": None, "yes": True, "no": False}[args.held_altitude]
     gm, report = build_map_report(
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         standstill_m=args.standstill,
         held_altitude=held,
     )
-    gm.save_csv(Path(args.out))
+    save_grade_map(Path(args.out), gm)
     return {
         "length_m": gm.length_m,
         "points": int(gm.s_m.size),

@@ -1,6 +1,6 @@
 """``vehicle-stack plan``: the energy-optimal v_ref(s) of a route, its plan CSV and JSON.
 
-The planner itself (``planning/dp.py``) is pure and ``planning/inputs.py`` reads the route
+The planner itself (``planning/dp.py``) is pure and ``io/plan_inputs.py`` reads the route
 and the grade map; this command runs it, writes the plan and reports the docs/design.md keys.
 """
 
@@ -15,9 +15,9 @@ from vehicle_stack.errors import InputError
 
 if TYPE_CHECKING:
     from vehicle_stack.commands import Subparsers
+    from vehicle_stack.io.plan_inputs import PlanInputs
     from vehicle_stack.model.vehicle import VehicleParams
     from vehicle_stack.planning import dp
-    from vehicle_stack.planning.inputs import PlanInputs
 
 
 def add_parser(subparsers: Subparsers) -> None:
@@ -82,8 +82,9 @@ def run_plan(
     vehicle: VehicleParams | None = None,
 ) -> dict[str, Any]:
     """Plan a route, write the plan CSV (when ``out``) and return the ``plan`` JSON."""
+    from vehicle_stack.io.plan_inputs import load_inputs
+    from vehicle_stack.io.route_files import save_plan
     from vehicle_stack.planning import dp
-    from vehicle_stack.planning.inputs import load_inputs
 
     if out is not None and not out.parent.is_dir():
         raise InputError(f"{out}: directory {out.parent} does not exist")
@@ -96,7 +97,7 @@ def run_plan(
     out_json = summary(result, baseline, solve_s, inputs)
     if out is not None:
         try:
-            result.plan.save_csv(out)
+            save_plan(out, result.plan)
         except OSError as exc:
             raise InputError(f"{out}: cannot write ({exc.strerror or exc})") from None
         out_json["out"] = str(out)

@@ -12,6 +12,8 @@ from pathlib import Path
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_plan, load_route
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.planning.reference import Plan, References
 from vehicle_stack.planning.route import Route
@@ -39,9 +41,9 @@ def load_inputs(
     path) first."""
     return StackInputs(
         codec=Codec(load_profile(profile)),
-        grade_map=GradeMap.load_csv(map_path) if map_path else None,
-        route=Route.load_csv(route_path) if route_path else None,
-        plan=Plan.load_csv(plan_path) if plan_path else None,
+        grade_map=load_grade_map(map_path) if map_path else None,
+        route=load_route(route_path) if route_path else None,
+        plan=load_plan(plan_path) if plan_path else None,
     )
 
 
