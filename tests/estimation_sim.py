@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from vehicle_stack.config import EstimatorConfig
 from vehicle_stack.estimation.estimator import Estimator
+from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.maps.builder import map_from_altitude
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import G

@@ -15,8 +15,9 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
-from vehicle_stack.config import Config, EstimatorConfig
+from vehicle_stack.config import Config
 from vehicle_stack.estimation.ekf import GradeMapEKF
+from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.io.logs import read_log
 from vehicle_stack.io.map_files import load_grade_map
 from vehicle_stack.model.vehicle import G

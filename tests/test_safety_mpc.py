@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vehicle_stack.config import MpcConfig, SafetyConfig
+from vehicle_stack.config import MpcConfig
 from vehicle_stack.control.mpc import TrackingMpc
-from vehicle_stack.control.safety import SafetyGate
+from vehicle_stack.control.safety import SafetyConfig, SafetyGate
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.model.vehicle import VehicleParams
 

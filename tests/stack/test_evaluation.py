@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from vehicle_stack.config import EstimatorConfig
 from vehicle_stack.estimation.estimator import Estimator
+from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.messages import ReferencePosition
 from vehicle_stack.stack.evaluation import PositionErrors, add_reference
 

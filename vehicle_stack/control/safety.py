@@ -13,9 +13,24 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vehicle_stack.config import SafetyConfig
+from vehicle_stack.errors import require_positive
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.model.vehicle import VehicleParams
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    rate_limit_n_per_s: float = 5000.0
+    stale_periods: int = 2  # control periods without fresh input before the safe command
+    coast_s: float = 1.0  # zero traction this long, then the gentle brake
+    safe_brake_n: float = -800.0
+
+    def __post_init__(self) -> None:
+        require_positive(self, "rate_limit_n_per_s", "coast_s")
+        if self.stale_periods < 1:
+            raise ValueError("stale_periods must be >= 1")
+        if not self.safe_brake_n <= 0.0:
+            raise ValueError("safe_brake_n must be <= 0 (a brake)")
 
 
 @dataclass

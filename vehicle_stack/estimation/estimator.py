@@ -18,9 +18,9 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 
-from vehicle_stack.config import EstimatorConfig
 from vehicle_stack.estimation.dead_reckoning import DeadReckoning
 from vehicle_stack.estimation.ekf import GradeMapEKF
+from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.estimation.map_filter import Innovation, MapFilter
 from vehicle_stack.estimation.map_matching import Fix, GradeProfileMatcher
 from vehicle_stack.estimation.noise import WhiteNoiseMonitor

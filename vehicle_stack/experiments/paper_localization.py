@@ -17,7 +17,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from vehicle_stack.config import Config, EstimatorConfig
+from vehicle_stack.config import Config
+from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.estimation.map_matching import MatchConfig
 from vehicle_stack.experiments import output_and_runs
 from vehicle_stack.sim.export import simulate_to_log
