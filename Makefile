@@ -18,6 +18,7 @@ lint: setup-test
 	$(VENV)/ruff check vehicle_stack tests
 	$(VENV)/ruff format --check vehicle_stack tests
 	$(VENV)/mypy vehicle_stack
+	$(VENV)/lint-imports
 
 test: lint
 	$(VENV)/python -m pytest -q
