@@ -13,10 +13,10 @@ from pathlib import Path
 import can
 import cantools.database
 import pytest
-from conftest import REPLAY_DIR, REPO, make_pipeline
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
+from tests.conftest import REPLAY_DIR, REPO, make_pipeline
 from vehicle_stack.can.checksums import vs_crc8
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile

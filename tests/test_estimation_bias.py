@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from estimation_sim import B0, B1, rolling_map, simulate, stream
 
+from tests.estimation_sim import B0, B1, rolling_map, simulate, stream
 from vehicle_stack.cli import main
 from vehicle_stack.estimation.bias import fit_linear_bias, measured_inclination, slope_error
 from vehicle_stack.estimation.ekf import EkfNoise, GradeMapEKF

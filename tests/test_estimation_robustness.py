@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from estimation_sim import estimator, feed, random_map, simulate
 
+from tests.estimation_sim import estimator, feed, random_map, simulate
 from vehicle_stack.messages import EstimatorMode
 
 NO_BIAS = (0.0, 0.0)

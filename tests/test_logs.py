@@ -14,8 +14,8 @@ import can
 import cantools.database
 import numpy as np
 import pytest
-from conftest import PaperTruth, ReplayRun, SimulatedLog, run_cli, simulate_json
 
+from tests.conftest import PaperTruth, ReplayRun, SimulatedLog, run_cli, simulate_json
 from vehicle_stack.can.checksums import vs_crc8
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.errors import InputError

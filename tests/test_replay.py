@@ -13,7 +13,8 @@ import can
 import cantools.database
 import numpy as np
 import pytest
-from conftest import (
+
+from tests.conftest import (
     BUNDLED_PAPER_LOG,
     DBC_PATH,
     REPLAY_DIR,
@@ -23,7 +24,6 @@ from conftest import (
     replay_json,
     simulate_json,
 )
-
 from vehicle_stack.can.checksums import vs_crc8
 from vehicle_stack.cli import main
 from vehicle_stack.config import Config

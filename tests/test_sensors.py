@@ -6,8 +6,8 @@ from __future__ import annotations
 import can
 import numpy as np
 import pytest
-from conftest import PaperTruth, SimulatedLog
 
+from tests.conftest import PaperTruth, SimulatedLog
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.model.vehicle import G
 from vehicle_stack.sim.run import PLANT_DT

@@ -22,8 +22,8 @@ import can
 import cantools.database
 import numpy as np
 import pytest
-from conftest import make_pipeline
 
+from tests.conftest import make_pipeline
 from vehicle_stack.can.checksums import vs_crc8
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.config import Config

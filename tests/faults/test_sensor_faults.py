@@ -17,7 +17,7 @@ from functools import cache
 import numpy as np
 import pytest
 
-from faults.sim_runs import CFG, T_FAULT, TS, FaultRun, bit, fault_run
+from tests.faults.sim_runs import CFG, T_FAULT, TS, FaultRun, bit, fault_run
 from vehicle_stack.estimation.monitor import MonitorConfig
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.sim.faults import Fault

@@ -25,8 +25,8 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
-from conftest import REPLAY_DIR, make_pipeline
 
+from tests.conftest import REPLAY_DIR, make_pipeline
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
