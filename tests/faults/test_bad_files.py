@@ -14,13 +14,13 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import REPLAY_DIR, REPO
-from tests.test_bad_input import (  # the helpers, not the tests
+from tests.bad_input.test_logs import (  # the helpers, not the tests
     _info_logs,  # noqa: F401  (autouse fixture: the CLI's INFO logs are part of stderr)
     assert_one_line_naming,
     stderr_lines,
     with_sidecars,
 )
+from tests.conftest import REPLAY_DIR, REPO
 from vehicle_stack.cli import main
 from vehicle_stack.maps.grade_map import GradeMap
 

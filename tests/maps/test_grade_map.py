@@ -23,7 +23,7 @@ from vehicle_stack.maps.grade_map import (
     map_from_track,
 )
 
-SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+SHARED_DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 ROADS = Path(vehicle_stack.__file__).resolve().parent / "data" / "roads"
 M_PER_DEG = EARTH_RADIUS_M * math.pi / 180.0
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ROW_KEYS = {"figure", "value", "unit", "baseline_name", "baseline", "ratio", "target"}
 ROW_KEYS |= {"meets_target", "note"}
 LONG = os.environ.get("VEHICLE_STACK_LONG_TESTS") == "1"

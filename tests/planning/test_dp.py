@@ -283,7 +283,7 @@ def test_cli_plan_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
 
 def test_cli_plan_route_file_with_map(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A route without grade takes it from --map (the bundled replay's route and map)."""
-    replay = Path(__file__).resolve().parent.parent / "replay"
+    replay = Path(__file__).resolve().parents[2] / "replay"
     out = tmp_path / "p.csv"
     rc, stdout, err = run(
         capsys,

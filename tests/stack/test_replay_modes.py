@@ -13,8 +13,8 @@ from pathlib import Path
 import can
 import pytest
 
+from tests.bad_input.test_logs import with_sidecars
 from tests.conftest import REPLAY_DIR
-from tests.test_bad_input import with_sidecars
 from vehicle_stack.cli import main
 from vehicle_stack.io.logs import read_log, write_log
 

@@ -22,7 +22,7 @@ import zenoh
 from mcap.reader import make_reader
 
 from tests.conftest import REPLAY_DIR, ReplayRun, SimulatedLog, make_pipeline, replay_json
-from tests.test_deploy import layout_paths
+from tests.system.test_deploy import layout_paths
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.config import Config, MpcConfig, TelemetryConfig, load_config
 from vehicle_stack.errors import InputError

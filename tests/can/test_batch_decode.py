@@ -15,7 +15,7 @@ from vehicle_stack.can.dbc_loader import load_dbc
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.io.logs import read_log
 
-DATA = Path(__file__).resolve().parents[1] / "vehicle_stack" / "data"
+DATA = Path(__file__).resolve().parents[2] / "vehicle_stack" / "data"
 DBCS = sorted((DATA / "dbc").rglob("*.dbc"))
 
 

@@ -33,7 +33,7 @@ from vehicle_stack.io.logs import read_log, write_log
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.stack.replay import resolve_inputs, run_replay
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 REPLAY = ROOT / "replay"
 PART_S = 20.0  # each half of the drive
 DOWN_S = 3.0  # vcan0 down this long between the halves

@@ -18,7 +18,7 @@ import pytest
 from vehicle_stack.config import Config, load_config
 from vehicle_stack.telemetry.schemas import SCHEMAS, key_expr
 
-DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
+DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 LAYOUT = DEPLOY / "foxglove-layout.json"
 
 

@@ -23,7 +23,7 @@ from vehicle_stack.planning.route import Route
 from vehicle_stack.stack.live import BusMonitor, error_classes, open_bus, run_loop, sysfs_link
 from vehicle_stack.stack.pipeline import Pipeline
 
-REPLAY = Path(__file__).resolve().parents[1] / "replay"
+REPLAY = Path(__file__).resolve().parents[2] / "replay"
 
 
 def _paper_pipeline(publish: object = None) -> tuple[Codec, Pipeline]:

@@ -17,7 +17,7 @@ from vehicle_stack.estimation.ekf import EkfNoise, GradeMapEKF
 from vehicle_stack.estimation.preprocessing import InclinationMeter
 from vehicle_stack.model.vehicle import G
 
-REPLAY = Path(__file__).resolve().parent.parent / "replay"
+REPLAY = Path(__file__).resolve().parents[2] / "replay"
 
 
 def test_fit_linear_bias_both_forms() -> None:

@@ -11,7 +11,7 @@ import pytest
 
 from vehicle_stack.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = ROOT.parent / "shared" / "data" / "python-can-fixtures"
 REPLAY = ROOT / "replay"
 

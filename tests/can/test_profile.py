@@ -16,7 +16,7 @@ from vehicle_stack.can.profile import PROFILE_DIR, load_profile
 from vehicle_stack.can.rx_checks import RxChecks
 from vehicle_stack.errors import InputError
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 LOGS = DATA / "canlogs-eldominio"
 needs_logs = pytest.mark.skipif(
     not LOGS.is_dir(), reason=f"real CAN logs not found at {LOGS} (GPL data, read in place)"

@@ -22,7 +22,7 @@ from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import G
 from vehicle_stack.stack.pipeline import Pipeline
 
-REPLAY = Path(__file__).resolve().parents[1] / "replay"
+REPLAY = Path(__file__).resolve().parents[2] / "replay"
 
 
 class Recorder(GradeMapEKF):
