@@ -1,4 +1,4 @@
-"""Bad files the stack may be given, beyond those of tests/test_bad_input.py (empty log,
+"""Bad files the stack may be given, beyond those of tests/bad_input/ (empty log,
 binary junk named .asc, garbage .log, a bad line inside a log with --skip-bad reading on,
 map CSV with NaN or decreasing s, config and profile with unknown keys or wrong types: the
 README's "Faults tried" table names those tests).
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.bad_input.test_logs import (  # the helpers, not the tests
+from tests.bad_input.helpers import (  # the helpers, not the tests
     _info_logs,  # noqa: F401  (autouse fixture: the CLI's INFO logs are part of stderr)
     assert_one_line_naming,
     stderr_lines,

@@ -13,7 +13,7 @@ from pathlib import Path
 import can
 import pytest
 
-from tests.bad_input.test_logs import with_sidecars
+from tests.bad_input.helpers import with_sidecars
 from tests.conftest import REPLAY_DIR
 from vehicle_stack.cli import main
 from vehicle_stack.io.logs import read_log, write_log
