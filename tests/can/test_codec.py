@@ -1,5 +1,5 @@
-"""The stack's own bus: dbc/vehicle_stack.dbc, the codec (counter, CRC-8 checksum, clamping)
-and the rx checks (counter repeat / gap)."""
+"""The stack's own bus: dbc/vehicle_stack.dbc and the codec (counter, CRC-8 checksum,
+clamping, lookup, the rx timeouts from the DBC's cycle times)."""
 
 from __future__ import annotations
 
@@ -11,10 +11,8 @@ import cantools.database
 import numpy as np
 import pytest
 
-from vehicle_stack.can import checksums
 from vehicle_stack.can.checksums import vs_crc8
 from vehicle_stack.can.codec import Codec, Rejected, RxMessage
-from vehicle_stack.can.rx_checks import RxChecks
 
 MESSAGES = {
     "VS_WHEEL_SPEEDS": 0x100,
@@ -36,17 +34,6 @@ def rx_for(codec: Codec, name: str) -> RxMessage:
         probe = can.Message(arbitration_id=msg.frame_id, is_extended_id=False, data=bytes(8))
         return codec.lookup(probe)
     return codec._rx_message(name, ())
-
-
-def crc8_sae_j1850_bitwise(data: bytes) -> int:
-    """Reference CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, no reflection, xorout 0xFF),
-    bit by bit, independent of the package's table."""
-    crc = 0xFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
 
 
 def random_values(msg: cantools.database.can.Message, rng: np.random.Generator) -> dict:
@@ -81,32 +68,6 @@ def test_dbc_loads_strict_with_the_documented_messages(db: cantools.database.can
 def test_codec_loads_every_dbc_message(codec: Codec) -> None:
     assert {n: m.frame_id for n, m in codec.messages.items()} == MESSAGES
     assert sorted(rx.name for rx in codec.rx.values()) == sorted(RX_NAMES)
-
-
-# ------------------------------------------------------------------------------ CRC-8
-def test_crc8_sae_j1850_catalogue_check_value() -> None:
-    assert crc8_sae_j1850_bitwise(b"123456789") == 0x4B
-    crc = 0xFF
-    for byte in b"123456789":
-        crc = checksums._CRC8_SAE_J1850[crc ^ byte]
-    assert crc ^ 0xFF == 0x4B
-
-
-def test_vs_crc8_is_crc_over_id_little_endian_then_bytes_0_to_6() -> None:
-    rng = np.random.default_rng(11)
-    for _ in range(300):
-        frame_id = int(rng.integers(0, 0x800))
-        data = bytes(rng.integers(0, 256, size=8, dtype=np.uint8))
-        expected = crc8_sae_j1850_bitwise(frame_id.to_bytes(2, "little") + data[:7])
-        assert vs_crc8(frame_id, data) == expected
-        # the last byte (the checksum itself) is not covered
-        assert vs_crc8(frame_id, data[:7] + bytes([data[7] ^ 0xFF])) == expected
-
-
-def test_checksum_scheme_lookup() -> None:
-    assert checksums.scheme("vs_crc8") is vs_crc8
-    with pytest.raises(KeyError, match="vs_crc8"):
-        checksums.scheme("nope")
 
 
 # ------------------------------------------------------------------------------ round trip
@@ -233,41 +194,6 @@ def test_lookup_rejects_frames_by_kind(codec: Codec) -> None:
     )
     fd = can.Message(arbitration_id=0x100, is_extended_id=False, is_fd=True, data=bytes(12))
     assert reason(fd) == "fd_frame"
-
-
-# ------------------------------------------------------------------------------ rx checks
-def test_counter_repeat_is_rejected_and_gaps_are_counted(codec: Codec) -> None:
-    rx = rx_for(codec, "VS_WHEEL_SPEEDS")
-    imu = rx_for(codec, "VS_IMU")
-    checks = RxChecks()
-    checks.check_counter(rx, {"COUNTER": 14})
-    checks.check_counter(rx, {"COUNTER": 15})
-    checks.check_counter(rx, {"COUNTER": 0})  # roll-over is no gap
-    assert checks.counter_gaps == {}
-    with pytest.raises(Rejected) as exc:
-        checks.check_counter(rx, {"COUNTER": 0})
-    assert exc.value.reason == "counter_repeat"
-    checks.check_counter(rx, {"COUNTER": 1})  # the repeat did not move the counter on
-    assert checks.counter_gaps == {}
-    checks.check_counter(rx, {"COUNTER": 3})  # one frame lost, this one accepted
-    assert checks.counter_gaps == {"VS_WHEEL_SPEEDS": 1}
-    assert checks.lost_frames == {"VS_WHEEL_SPEEDS": 1}
-    checks.check_counter(rx, {"COUNTER": 1})  # 3 -> 1 across the wrap: 13 lost
-    assert checks.counter_gaps == {"VS_WHEEL_SPEEDS": 2}
-    assert checks.lost_frames == {"VS_WHEEL_SPEEDS": 14}
-    checks.check_counter(rx, {"COUNTER": 2})
-    # the counters of other messages are independent
-    checks.check_counter(imu, {"COUNTER": 2})
-    checks.check_counter(imu, {"COUNTER": 3})
-    assert checks.counter_gaps == {"VS_WHEEL_SPEEDS": 2}
-
-
-def test_rx_checks_age(codec: Codec) -> None:
-    rx = rx_for(codec, "VS_IMU")
-    checks = RxChecks()
-    assert checks.age("VS_IMU", 5.0) == float("inf")
-    checks.received(rx, 2.0)
-    assert checks.age("VS_IMU", 5.0) == pytest.approx(3.0)
 
 
 def test_rx_timeouts_from_the_dbc_cycle_times(codec: Codec) -> None:

@@ -1,20 +1,17 @@
-"""Vehicle profiles on real DBCs and real recordings (../shared/data, read in place)."""
+"""Vehicle profiles on real DBCs and real recordings (../shared/data, read in place); the
+DBC repairs are in test_dbc_loader.py, the checksum schemes in test_checksums.py."""
 
 from __future__ import annotations
 
 import collections
-import logging
 from pathlib import Path
 
 import can
 import pytest
 
-from vehicle_stack.can.checksums import hyundai_nibble, toyota_sum
 from vehicle_stack.can.codec import Codec, Rejected
-from vehicle_stack.can.dbc_loader import load_dbc, repair_dbc_text
 from vehicle_stack.can.profile import PROFILE_DIR, load_profile
 from vehicle_stack.can.rx_checks import RxChecks
-from vehicle_stack.errors import InputError
 
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 LOGS = DATA / "canlogs-eldominio"
@@ -41,43 +38,6 @@ def tally(profile: str, path: Path) -> collections.Counter[str]:
 def test_every_bundled_profile_loads(name: str) -> None:
     codec = Codec(load_profile(name))
     assert codec.rx
-
-
-def test_hyundai_dbc_is_repaired_and_each_repair_logged(caplog) -> None:
-    path = PROFILE_DIR.parent / "opendbc" / "hyundai_can_generated.dbc"
-    with caplog.at_level(logging.INFO, logger="vehicle_stack.can.dbc_loader"):
-        db = load_dbc(path)
-    assert db.get_message_by_name("WHL_SPD11").frame_id == 0x386
-    notes = [r.getMessage() for r in caplog.records]
-    assert any(":1659: message comment without BO_" in n for n in notes)
-
-
-def test_repairs_of_the_other_opendbc_quirks() -> None:
-    text = (
-        'BO_ 13274 HUD: 8 XXX\n SG_ A : 0|8@1+ (.25,0) [0|1] "" XXX\n'
-        'CM_ SG_ 304 "comment without a signal";\nVAL_ 13274 NOPE 0 "x" ;\n'
-    )
-    fixed, notes = repair_dbc_text(text, "x.dbc")
-    assert f"BO_ {13274 | 0x80000000} HUD" in fixed
-    assert "(0.25,0)" in fixed and "CM_ SG_" not in fixed and "VAL_" not in fixed
-    assert len(notes) == 4
-
-
-def test_unrepairable_dbc_names_the_file_and_line(tmp_path: Path) -> None:
-    bad = tmp_path / "bad.dbc"
-    bad.write_text('VERSION ""\n\nBO_ 100 M: 8 X\n SG_ A : zero|8@1+ (1,0) [0|1] "" X\n')
-    with pytest.raises(InputError, match=r"bad\.dbc.*line 4"):
-        load_dbc(bad)
-
-
-def test_checksum_schemes_by_hand() -> None:
-    # Toyota: length + id bytes + data but the last
-    data = bytes([1, 2, 3, 4, 5, 6, 7, 0])
-    assert toyota_sum(0xB4, data, b"", b"") == (8 + 0xB4 + 28) & 0xFF
-    # Hyundai nibble sum, checksum nibble (low nibble of byte 7) zeroed first
-    mask = bytes(7) + b"\x0f"
-    d = bytes([0x12, 0, 0, 0, 0, 0, 0, 0x3A])  # nibbles 1 + 2 + 3 (A masked) = 6
-    assert hyundai_nibble(0x260, d, mask, b"") == 10
 
 
 @needs_logs
