@@ -1,4 +1,4 @@
-"""A simulated drive for the estimation tests: pure numpy, seeded, no CAN."""
+"""A simulated drive and test maps for the estimation tests: pure numpy, seeded, no CAN."""
 
 from __future__ import annotations
 
@@ -84,3 +84,10 @@ def feed(est: Estimator, d: Drive, start: float = 0.0, stop: float = math.inf) -
 
 def estimator(gm: GradeMap | None, **config: Any) -> Estimator:
     return Estimator(EstimatorConfig(**config), gm, 100.0, 50.0)
+
+
+def hilly_map(length: float = 3000.0) -> GradeMap:
+    s = np.arange(0.0, length + 1.0, 1.0)
+    grade = 0.04 * np.sin(2 * np.pi * s / 300.0) + 0.02 * np.sin(2 * np.pi * s / 77.0 + 1.0)
+    altitude = np.concatenate([[0.0], np.cumsum(0.5 * (grade[1:] + grade[:-1]))])
+    return GradeMap(s, altitude, grade)

@@ -1,9 +1,9 @@
-"""Accelerometer bias: the paper's least-squares calibration and the online bias state,
-both recovering a simulated linear drift within 10 %."""
+"""Accelerometer bias: the paper's least-squares calibration recovering a simulated linear
+drift within 10 % (the online bias state: test_ekf.py; the command:
+tests/commands/test_calibrate_bias.py)."""
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -11,9 +11,7 @@ import numpy as np
 import pytest
 
 from tests.estimation_sim import B0, B1, rolling_map, simulate, stream
-from vehicle_stack.cli import main
 from vehicle_stack.estimation.bias import fit_linear_bias, measured_inclination, slope_error
-from vehicle_stack.estimation.ekf import EkfNoise, GradeMapEKF
 from vehicle_stack.estimation.preprocessing import InclinationMeter
 from vehicle_stack.model.vehicle import G
 
@@ -54,35 +52,3 @@ def test_paper_calibration_recovers_a_linear_drift(seed: int) -> None:
     # the wrong lag (none) leaves the grade in the error: a far worse fit
     lagless = slope_error(type(trace)(trace.t, trace.theta, trace.v, 0.0), d.t[::10], d.s[::10], gm)
     assert fit_linear_bias(*lagless).residual_rad > 1.5 * fit.residual_rad
-
-
-def test_online_bias_state_recovers_a_linear_drift() -> None:
-    gm = rolling_map()
-    d = simulate(gm, 3)
-    exact = EkfNoise(grade_std=0.001)  # the map is the road here
-    ekf = GradeMapEKF(gm, exact, 0.0, float(d.v_wheel[0]), True, False, False)
-    for k in range(1, d.t.size):
-        ekf.predict(0.01, float(d.a_sensor[k]), 0.05)
-        if k % 2 == 0:
-            ekf.update_speed(float(d.v_wheel[k // 2]), 0.05)
-    assert ekf.bias == pytest.approx(B0 + B1 * d.t[-1], rel=0.1)
-    assert ekf.bias_rate == pytest.approx(B1, rel=0.1)  # the drift itself, as a state
-    assert abs(ekf.x[0] - d.s[-1]) < 5.0
-
-
-def test_calibrate_bias_command_on_the_bundled_hilly_drive(capsys) -> None:
-    """End to end through the CAN log: against the true road the fit recovers the
-    simulated drift (manifest) within 10 %."""
-    log = REPLAY / "hilly-drive.blf"
-    sensors = json.loads((REPLAY / "hilly-drive.manifest.json").read_text())["sensors"]
-    truth = REPLAY / "hilly-drive.truth_map.csv"
-    assert main(["calibrate-bias", str(log), "--map", str(truth), "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    b0, b1 = out["bias_calibration"]
-    assert b1 == pytest.approx(sensors["accel_bias_rate_mps2_per_s"], rel=0.1)
-    assert b0 == pytest.approx(sensors["accel_offset_mps2"], rel=0.1)
-    assert "bias_calibration = [" in out["config_toml"]
-    assert main(["calibrate-bias", str(log), "--from", "50", "--to", "10"]) == 2
-    assert "--from" in capsys.readouterr().err
-    assert main(["calibrate-bias", str(REPLAY / "missing.blf")]) == 2
-    assert "no such log file" in capsys.readouterr().err

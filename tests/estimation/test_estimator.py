@@ -1,4 +1,4 @@
-"""The estimator under bad or missing input (issue 4, item 5) and the global start
+"""The Estimator facade under bad or missing input (issue 4, item 5) and the global start
 (item 6), on simulated drives fed straight into the Estimator (no CAN)."""
 
 from __future__ import annotations
@@ -171,27 +171,6 @@ def test_global_start_finds_the_position_and_converges(kind: str, s0: float) -> 
     assert est.mode(419.9) != EstimatorMode.DEAD_RECKONING
 
 
-def test_global_start_experiment_summary(tmp_path) -> None:
-    """The experiment's figures from a trace (s_ref, error, located); the drives
-    themselves take minutes (``vehicle-stack experiment global-start``)."""
-    from vehicle_stack.cli import main
-    from vehicle_stack.experiments.global_start import summarize
-
-    s = np.arange(100.0, 2100.0, 100.0)
-    e = np.where(s < 1100.0, 300.0, np.where(s < 1500.0, 8.0, 2.0))
-    located = s >= 1100.0
-    out = summarize(np.column_stack([s, e, located]))
-    assert out["start_s_m"] == 100.0
-    assert out["located_after_m"] == 1000.0 and out["error_at_lock_m"] == 8.0
-    assert out["below_5m_after_m"] == 1400.0
-    assert out["rmse_after_lock_m"] == pytest.approx(math.sqrt((4 * 64 + 6 * 4) / 10))
-    assert out["final_error_m"] == 2.0
-    never = summarize(np.column_stack([s, e, np.zeros_like(s)]))
-    assert never["located_after_m"] is None and never["below_5m_after_m"] is None
-    assert never["rmse_after_lock_m"] is None
-    assert main(["experiment", "global-start", "--runs", "0", "--out", str(tmp_path)]) == 2
-
-
 @pytest.mark.parametrize("kind", ["ekf", "map_odometry"])
 def test_a_long_silence_of_every_input_is_bridged_not_dropped(kind: str) -> None:
     """8 s with no frame at all (longer than max_predict_s): the distance driven in the gap
@@ -210,20 +189,3 @@ def test_a_long_silence_of_every_input_is_bridged_not_dropped(kind: str) -> None
     assert abs(e) < 0.25 * driven  # not dropped
     dr_error = est.dead_reckoning.position_at(108.99) - float(np.interp(108.99, d.t, d.s))
     assert abs(dr_error) < 0.25 * driven
-
-
-def test_global_match_finds_the_hills_of_a_mostly_flat_map() -> None:
-    """The flatness test judges the stretch matched, not the whole map: a drive through
-    the one hilly section of a flat 20 km map is located by the global search."""
-    from vehicle_stack.estimation.map_matching import GradeProfileMatcher, MatchConfig
-    from vehicle_stack.maps.grade_map import GradeMap
-
-    s = np.arange(0.0, 20000.0, 5.0)
-    hills = (s > 8000) & (s < 11000)
-    p = np.where(hills, 0.04 * np.sin(s / 60.0) + 0.03 * np.sin(s / 23.0), 5e-4 * np.sin(s / 500))
-    gm = GradeMap(s, np.zeros_like(s), p)
-    m = GradeProfileMatcher(gm, MatchConfig())
-    for x in np.arange(0.0, 900.0, 1.0):
-        m.add(float(x), float(np.arcsin(np.interp(9000.0 + x, s, p))))
-    fix = m.match_global(899.0)
-    assert fix is not None and abs(fix.shift_m - 9899.0) < 1.0
