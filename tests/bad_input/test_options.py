@@ -8,13 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.bad_input.helpers import (
-    PAPER,
-    _write,
-    assert_one_line_naming,
-    short_log,
-    stderr_lines,
-)
+from tests.bad_input.helpers import PAPER, _write, assert_one_line_naming, short_log, stderr_lines
 from vehicle_stack.cli import main
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.tomlconf import from_dict

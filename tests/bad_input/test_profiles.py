@@ -8,12 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.bad_input.helpers import (
-    PAPER,
-    _write,
-    assert_one_line_naming,
-    stderr_lines,
-)
+from tests.bad_input.helpers import PAPER, _write, assert_one_line_naming, stderr_lines
 from tests.conftest import REPLAY_DIR, REPO
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
