@@ -1,22 +1,18 @@
 """CAN log formats: ``simulate`` to every format python-can writes, read back by python-can,
-the same commands from every format, can-utils interoperability, and every frame of a
-simulated log valid under the DBC."""
+the same commands from every format; write_log and log_stem (can-utils interoperability:
+tests/system/test_format_coverage.py; the frames of a simulated log: tests/sim/test_export.py)."""
 
 from __future__ import annotations
 
-import shutil
-import subprocess
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import can
-import cantools.database
 import numpy as np
 import pytest
 
 from tests.conftest import PaperTruth, ReplayRun, SimulatedLog, run_cli, simulate_json
-from vehicle_stack.can.checksums import vs_crc8
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.logs import log_stem, read_log, write_log
@@ -145,56 +141,3 @@ def test_log_stem() -> None:
     assert log_stem(Path("/a/drive.log.gz")) == Path("/a/drive")
     assert log_stem(Path("/a/drive.blf")) == Path("/a/drive")
     assert log_stem(Path("/a/drive.v2.asc")) == Path("/a/drive.v2")
-
-
-# ------------------------------------------------------------------------------ can-utils
-def test_candump_log_converts_with_can_utils_log2asc(
-    paper_log: SimulatedLog, tmp_path: Path
-) -> None:
-    log2asc = shutil.which("log2asc")
-    if log2asc is None:
-        pytest.skip("log2asc (can-utils) is not on PATH: apt-get install can-utils")
-    out = tmp_path / "from_log2asc.asc"
-    proc = subprocess.run(
-        [log2asc, "-I", str(paper_log.log), "-O", str(out), "vcan0"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stderr == ""
-    ours = list(can.LogReader(str(paper_log.log)))
-    theirs = list(can.ASCReader(str(out)))
-    assert len(theirs) == len(ours) == paper_log.result["frames"]
-    assert [f.arbitration_id for f in theirs] == [f.arbitration_id for f in ours]
-    assert [bytes(f.data) for f in theirs] == [bytes(f.data) for f in ours]
-    rel_theirs = np.array([f.timestamp - theirs[0].timestamp for f in theirs])
-    rel_ours = np.array([f.timestamp - ours[0].timestamp for f in ours])
-    np.testing.assert_allclose(rel_theirs, rel_ours, atol=1e-6, rtol=0.0)
-
-
-# ------------------------------------------------------------------------------ validity
-def test_every_frame_decodes_strictly_with_a_valid_checksum_and_counter(
-    paper_log: SimulatedLog, db: cantools.database.can.Database
-) -> None:
-    last_counter: dict[int, int] = {}
-    n_by_id: dict[int, int] = {}
-    for frame in can.LogReader(str(paper_log.log)):
-        data = bytes(frame.data)
-        values = db.decode_message(
-            frame.arbitration_id, data, decode_choices=False, allow_truncated=False
-        )
-        assert len(data) == 8
-        assert values["CHECKSUM"] == data[7] == vs_crc8(frame.arbitration_id, data)
-        counter = int(values["COUNTER"])
-        prev = last_counter.get(frame.arbitration_id)
-        if prev is not None:
-            assert counter == (prev + 1) % 16
-        last_counter[frame.arbitration_id] = counter
-        n_by_id[frame.arbitration_id] = n_by_id.get(frame.arbitration_id, 0) + 1
-    # 100 Hz IMU, 50 Hz wheels, 10 Hz reference
-    assert set(n_by_id) == {0x100, 0x110, 0x120}
-    assert n_by_id[0x110] == pytest.approx(2 * n_by_id[0x100], abs=2)
-    assert n_by_id[0x100] == pytest.approx(5 * n_by_id[0x120], abs=5)
-    assert sum(n_by_id.values()) == paper_log.result["frames"]

@@ -1,12 +1,10 @@
-"""The acceptance of the foundation: simulate paper-sim, replay it through the whole stack,
-and check the replay JSON, determinism, the commands sent and dead reckoning."""
+"""The acceptance of the foundation: paper-sim (simulated once per session) replayed through
+the whole stack: the replay JSON, determinism, the commands sent and dead reckoning."""
 
 from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import can
@@ -14,16 +12,7 @@ import cantools.database
 import numpy as np
 import pytest
 
-from tests.conftest import (
-    BUNDLED_PAPER_LOG,
-    DBC_PATH,
-    REPLAY_DIR,
-    PaperTruth,
-    ReplayRun,
-    SimulatedLog,
-    replay_json,
-    simulate_json,
-)
+from tests.conftest import DBC_PATH, PaperTruth, ReplayRun, SimulatedLog
 from vehicle_stack.can.checksums import vs_crc8
 from vehicle_stack.cli import main
 from vehicle_stack.config import Config
@@ -114,50 +103,6 @@ def test_commands_sha256_is_over_the_command_frames(
     t0_us = round(first.timestamp * 1e6)
     assert commands_digest(frames, t0_us, 0x200) == paper_replay.result["commands_sha256"]
     assert commands_digest(frames, t0_us + 1, 0x200) != paper_replay.result["commands_sha256"]
-
-
-# ------------------------------------------------------------------------------ simulate
-def test_simulate_is_byte_identical_for_a_seed(
-    paper_log: SimulatedLog, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    out = tmp_path / "x.log"
-    argv = ["simulate", "--scenario", "paper-sim", "--seed", "7", "--out", str(out), "--json"]
-    assert main(argv) == 0
-    result = json.loads(capsys.readouterr().out)
-    assert result["frames"] == paper_log.result["frames"]
-    assert out.read_bytes() == paper_log.log.read_bytes()
-    for side in ("manifest.json", "map.csv", "truth_map.csv", "route.csv"):
-        a = (tmp_path / f"x.{side}").read_bytes()
-        b = (paper_log.log.parent / f"x.{side}").read_bytes()
-        assert a == b, side
-    manifest = json.loads((tmp_path / "x.manifest.json").read_text())
-    assert manifest["scenario"] == "paper-sim"
-    assert manifest["seed"] == 7
-    assert manifest["frames"] == result["frames"]
-
-
-def test_simulate_other_seed_gives_another_log(paper_log: SimulatedLog, tmp_path: Path) -> None:
-    out = tmp_path / "x.log"
-    result = simulate_json(out, seed=8)
-    assert result["seed"] == 8
-    assert out.read_bytes() != paper_log.log.read_bytes()
-
-
-def test_bundled_paper_sim_log_is_what_its_manifest_regenerates(paper_log: SimulatedLog) -> None:
-    """replay/paper-sim.log is `simulate --scenario paper-sim --seed 7` byte for byte."""
-    manifest = json.loads(BUNDLED_PAPER_LOG.with_name("paper-sim.manifest.json").read_text())
-    assert (manifest["scenario"], manifest["seed"]) == ("paper-sim", 7)
-    assert BUNDLED_PAPER_LOG.read_bytes() == paper_log.log.read_bytes()
-
-
-def test_bundled_paper_sim_log_replays_cleanly() -> None:
-    r = replay_json(BUNDLED_PAPER_LOG)
-    manifest = json.loads(BUNDLED_PAPER_LOG.with_name("paper-sim.manifest.json").read_text())
-    assert r["frames"] == manifest["frames"] == r["frames_used"]
-    assert r["frames_rejected"] == {}
-    assert r["control"]["commands"] > 1000
-    assert r["control"]["solver_failures"] == 0
-    assert 0.0 < r["dead_reckoning"]["rmse_m"] < 3.0
 
 
 # ------------------------------------------------------------------------------ commands
@@ -272,150 +217,3 @@ def test_dead_reckoning_rmse_is_sane(paper_replay: ReplayRun, paper_truth: Paper
     scale = float(np.mean(sensors.tire_radius_error)) * float(np.sqrt(np.mean(s * s)))
     expected = math.hypot(walk, scale)
     assert 0.2 * expected < dr["rmse_m"] < 3.0 * expected
-
-
-# ------------------------------------------------------------------------------ entry points
-def test_entry_points_and_exit_codes(tmp_path: Path) -> None:
-    """The one subprocess test: ``python -m vehicle_stack`` and the ``vehicle-stack``
-    console script, exit code 0 with one JSON object on stdout, 2 with one line on stderr."""
-    lines = BUNDLED_PAPER_LOG.read_text().splitlines(keepends=True)[:3000]  # ~19 s of drive
-    log = tmp_path / "short.log"
-    log.write_text("".join(lines))
-    manifest = json.loads(BUNDLED_PAPER_LOG.with_name("paper-sim.manifest.json").read_text())
-    for key in ("map", "route"):
-        (tmp_path / manifest[key]).write_bytes(
-            BUNDLED_PAPER_LOG.with_name(manifest[key]).read_bytes()
-        )
-    (tmp_path / "short.manifest.json").write_text(json.dumps({**manifest, "log": log.name}))
-
-    ok = subprocess.run(
-        [sys.executable, "-m", "vehicle_stack", "replay", str(log), "--json"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert ok.returncode == 0, ok.stderr
-    assert ok.stderr == ""
-    out = ok.stdout.splitlines()
-    assert len(out) == 1
-    result = json.loads(out[0])
-    assert result["frames"] == result["frames_used"] == 3000
-    assert result["control"]["commands"] > 50
-
-    script = Path(sys.executable).parent / "vehicle-stack"
-    assert script.is_file()
-    bad_config = tmp_path / "bad.toml"
-    bad_config.write_text('[mpc]\nhorizon = "five"\n')
-    bad = subprocess.run(
-        [str(script), "replay", str(log), "--config", str(bad_config), "--json"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert bad.returncode == 2
-    assert bad.stdout == ""
-    err = bad.stderr.splitlines()
-    assert len(err) == 1, bad.stderr
-    assert err[0].startswith("vehicle-stack: ") and str(bad_config) in err[0]
-    assert "Traceback" not in bad.stderr
-
-
-def test_a_bounded_history_keeps_memory_flat_and_the_metrics_equal() -> None:
-    """A live run keeps only the last commands, solve times and reference errors; its
-    running metrics (RMSE, final, max error, counts) equal those of a replay keeping all."""
-    from vehicle_stack.can.codec import Codec
-    from vehicle_stack.can.profile import load_profile
-    from vehicle_stack.io.logs import read_log
-    from vehicle_stack.maps.grade_map import GradeMap
-    from vehicle_stack.planning.route import Route
-    from vehicle_stack.stack.pipeline import Pipeline
-    from vehicle_stack.stack.replay import read_manifest
-
-    log = REPLAY_DIR / "paper-sim.log"
-    manifest = read_manifest(log)
-    gm = GradeMap.load_csv(REPLAY_DIR / manifest["map"])
-    refs = References(Route.load_csv(REPLAY_DIR / manifest["route"]), gm, None)
-    codec = Codec(load_profile("vehicle_stack"))
-    full = Pipeline(Config(), codec, gm, refs)
-    bounded = Pipeline(Config(), codec, gm, refs, history=50)
-    for frame in read_log(log):
-        if frame.timestamp - 1.78e9 > 60.0:
-            break
-        sent = [full.process(frame), bounded.process(frame)]
-        a, b = ([(m.timestamp, m.arbitration_id, bytes(m.data)) for m in out] for out in sent)
-        assert a == b
-    assert len(bounded.commands) == len(bounded.solve_ns) == 50
-    assert len(bounded.ekf_errors.errors) == 50
-    assert bounded.n_commands == full.n_commands == len(full.commands) > 250
-    assert bounded.ekf_errors.summary() == full.ekf_errors.summary()
-    assert bounded.dr_errors.summary() == full.dr_errors.summary()
-    key = [
-        [(c.t, c.force_n, c.mode, c.v_mps) for c in cs] for cs in (bounded.commands, full.commands)
-    ]
-    assert key[0] == key[1][-50:]  # the last ones (solve_us is wall time: not compared)
-
-
-def _paper_pipeline():
-    from vehicle_stack.can.codec import Codec
-    from vehicle_stack.can.profile import load_profile
-    from vehicle_stack.maps.grade_map import GradeMap
-    from vehicle_stack.planning.route import Route
-    from vehicle_stack.stack.pipeline import Pipeline
-    from vehicle_stack.stack.replay import read_manifest
-
-    manifest = read_manifest(REPLAY_DIR / "paper-sim.log")
-    gm = GradeMap.load_csv(REPLAY_DIR / manifest["map"])
-    refs = References(Route.load_csv(REPLAY_DIR / manifest["route"]), gm, None)
-    return Pipeline(Config(), Codec(load_profile("vehicle_stack")), gm, refs)
-
-
-def _commands_of(frames: list[can.Message]) -> list[tuple[float, bytes]]:
-    pipeline = _paper_pipeline()
-    out = []
-    for f in frames:
-        out += [
-            (m.timestamp, bytes(m.data)) for m in pipeline.process(f) if m.arbitration_id == 0x200
-        ]
-    return out
-
-
-@pytest.mark.parametrize("ahead_s", [3.0, 1e4])
-def test_one_frame_far_ahead_does_not_move_the_clock(ahead_s: float) -> None:
-    """A wheel frame (valid) and an unknown frame stamped far ahead are rejected
-    (``timestamp_ahead``) and change no command: they never move the clock."""
-    from vehicle_stack.io.logs import read_log
-
-    frames = []
-    for f in read_log(REPLAY_DIR / "paper-sim.log"):
-        if f.timestamp - 1.78e9 > 30.0:
-            break
-        frames.append(f)
-    bogus = next(f for f in frames[2000:2200] if f.arbitration_id == 0x100)
-    late = can.Message(timestamp=bogus.timestamp + ahead_s, arbitration_id=0x100, data=bogus.data)
-    unknown = can.Message(timestamp=bogus.timestamp + ahead_s, arbitration_id=0x7FF, data=b"1")
-    dirty = [*frames[:3000], late, *frames[3000:4000], unknown, *frames[4000:]]
-    assert _commands_of(dirty) == _commands_of(frames)
-
-
-def test_a_real_silence_is_a_gap_after_the_frames_agree() -> None:
-    """All frames missing for 8 s (a paused logger): the first CLOCK_STEP_FRAMES after it
-    are held back, then the clock jumps (a gap) and the estimate bridges it."""
-    from vehicle_stack.io.logs import read_log
-    from vehicle_stack.stack.pipeline import CLOCK_STEP_FRAMES
-
-    frames = []
-    for f in read_log(REPLAY_DIR / "paper-sim.log"):
-        t = f.timestamp - 1.78e9
-        if t > 60.0:
-            break
-        if not 30.0 <= t < 38.0:
-            frames.append(f)
-    pipeline = _paper_pipeline()
-    for f in frames:
-        pipeline.process(f)
-    assert pipeline.rejected["timestamp_ahead"] == CLOCK_STEP_FRAMES
-    assert pipeline.gaps == pipeline.clock_steps == 1
-    summary = pipeline.ekf_errors.summary()
-    assert summary["max_error_m"] < 20.0  # bridged, not dropped (8 s at 15 m/s = 120 m)

@@ -1,4 +1,5 @@
-"""Format coverage: python-can's own fixtures, and logs converted by can-utils."""
+"""Format coverage: python-can's own fixtures, and logs converted by can-utils (log2asc,
+asc2log)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,11 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import can
+import numpy as np
 import pytest
 
+from tests.conftest import SimulatedLog
 from vehicle_stack.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -59,3 +63,29 @@ def test_logs_converted_by_can_utils_give_the_same_commands(tmp_path: Path, caps
     )
     hashes = {replay_json(capsys, p, *side)["commands_sha256"] for p in (original, asc, back)}
     assert len(hashes) == 1
+
+
+def test_candump_log_converts_with_can_utils_log2asc(
+    paper_log: SimulatedLog, tmp_path: Path
+) -> None:
+    log2asc = shutil.which("log2asc")
+    if log2asc is None:
+        pytest.skip("log2asc (can-utils) is not on PATH: apt-get install can-utils")
+    out = tmp_path / "from_log2asc.asc"
+    proc = subprocess.run(
+        [log2asc, "-I", str(paper_log.log), "-O", str(out), "vcan0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    ours = list(can.LogReader(str(paper_log.log)))
+    theirs = list(can.ASCReader(str(out)))
+    assert len(theirs) == len(ours) == paper_log.result["frames"]
+    assert [f.arbitration_id for f in theirs] == [f.arbitration_id for f in ours]
+    assert [bytes(f.data) for f in theirs] == [bytes(f.data) for f in ours]
+    rel_theirs = np.array([f.timestamp - theirs[0].timestamp for f in theirs])
+    rel_ours = np.array([f.timestamp - ours[0].timestamp for f in ours])
+    np.testing.assert_allclose(rel_theirs, rel_ours, atol=1e-6, rtol=0.0)
