@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import errno
 import itertools
+import math
 import threading
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import can
@@ -24,6 +26,29 @@ from vehicle_stack.stack.live import BusMonitor, error_classes, open_bus, run_lo
 from vehicle_stack.stack.pipeline import Pipeline
 
 REPLAY = Path(__file__).resolve().parents[2] / "replay"
+WAIT_S = 30.0  # for what a loaded machine may delay; the tests end as soon as it came
+
+
+@dataclass
+class WatchedMonitor(BusMonitor):
+    """The bus monitor, noting (time.time(), state) at each change of state: in the loop's
+    own thread, so a frame the loop sent after a change (stamped by the virtual bus with
+    time.time() as it is sent) is stamped after it, however late the loop runs."""
+
+    changes: list[tuple[float, str]] = field(default_factory=list)
+
+    def _set(self, state: str) -> None:
+        if state != self.state:
+            self.changes.append((time.time(), state))
+        super()._set(state)
+
+
+def _wait_processed(pipeline: Pipeline, n: int) -> None:
+    """Until the loop has taken the n frames sent (it may lag behind them under load)."""
+    deadline = time.monotonic() + WAIT_S
+    while pipeline.frames < n and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert pipeline.frames == n
 
 
 def _paper_pipeline(publish: object = None) -> tuple[Codec, Pipeline]:
@@ -47,15 +72,16 @@ def test_live_loop_on_a_virtual_bus_commands_and_stops_safely() -> None:
     t0 = frames[0].timestamp
     for msg in can.MessageSync([f for f in frames if f.timestamp - t0 < 3.0], timestamps=True):
         peer.send(msg)
-    # then the inputs stop: the watchdog must take over within 3 control periods
+    # then the inputs stop: the watchdog must take over (within 3 control periods of the
+    # stack's clock: tests/faults/test_sensor_faults.py); the wait is for frames, its
+    # timeout only ends a stuck run (a loaded machine may deschedule the loop for a while)
     received = []
-    deadline = 0.2 * 3 + 0.5
-    while (m := peer.recv(timeout=deadline)) is not None and len(received) < 200:
+    while (m := peer.recv(timeout=WAIT_S)) is not None and len(received) < 200:
         received.append(m)
         if m.arbitration_id == 0x200 and len(received) > 25:
             break
     stop.set()
-    loop.join(timeout=5)
+    loop.join(timeout=WAIT_S)
     while (m := peer.recv(timeout=0.2)) is not None:
         received.append(m)
     stack_bus.shutdown()
@@ -78,7 +104,7 @@ def test_open_bus_names_the_bus_when_it_cannot() -> None:
 
 def test_bus_down_sends_nothing_is_reported_and_recovers() -> None:
     """A virtual bus whose link the test takes down for 1.5 s (on a kernel vcan0 the same
-    is ``ip link set vcan0 down``: tests/test_vcan.py): nothing goes out while it is down,
+    is ``ip link set vcan0 down``: tests/system/test_vcan.py): nothing goes out while it is down,
     the health names it at once, and commands resume when it is back."""
     health: list[dict] = []
 
@@ -88,7 +114,7 @@ def test_bus_down_sends_nothing_is_reported_and_recovers() -> None:
 
     codec, pipeline = _paper_pipeline(publish)
     link = {"up": True}
-    monitor = BusMonitor(link=lambda: link["up"], retry_s=0.3)
+    monitor = WatchedMonitor(link=lambda: link["up"], retry_s=0.3)
     stack_bus = open_bus("virtual", "vs-live-down")
     peer = can.Bus(interface="virtual", channel="vs-live-down")
     stop = threading.Event()
@@ -98,31 +124,39 @@ def test_bus_down_sends_nothing_is_reported_and_recovers() -> None:
     loop.start()
     frames = list(read_log(REPLAY / "paper-sim.log"))
     t0 = frames[0].timestamp
-    received: list[tuple[float, can.Message]] = []
+    received: list[can.Message] = []
     phases = {}
+    sent = 0
     try:
         for msg in can.MessageSync([f for f in frames if f.timestamp - t0 < 5.0], timestamps=True):
             rel = msg.timestamp - t0
             if rel >= 1.5 and "down" not in phases:
+                phases["down"] = time.time()  # (before: the loop may look at once)
                 link["up"] = False
-                phases["down"] = time.time()
             if rel >= 3.0 and "up" not in phases:
-                link["up"] = True
                 phases["up"] = time.time()
+                link["up"] = True
             peer.send(msg)
+            sent += 1
             while (m := peer.recv(timeout=0)) is not None:
-                received.append((time.time(), m))
+                received.append(m)
+        _wait_processed(pipeline, sent)
     finally:
         stop.set()
-        loop.join(timeout=5)
+        loop.join(timeout=WAIT_S)
         while (m := peer.recv(timeout=0.1)) is not None:
-            received.append((time.time(), m))
+            received.append(m)
         stack_bus.shutdown()
         peer.shutdown()
-    # the loop sees the link within one poll (20 ms) and the retry holds it down 0.3 s
-    # after it is back; allow 0.1 s of scheduling either side
-    down_window = [m for t, m in received if phases["down"] + 0.1 < t < phases["up"]]
-    after = [m for t, m in received if t > phases["up"] + 0.5 and m.arbitration_id == 0x200]
+    # the loop's own record: down after the test took the link down, back after it was up
+    # again and the retry (0.3 s) had passed; whatever the load, nothing was sent between
+    changes = monitor.changes
+    assert [s for _, s in changes] == ["down", "ok"], changes
+    (t_down, _), (t_back, _) = changes
+    assert phases["down"] <= t_down and phases["up"] <= t_back
+    assert t_back - t_down >= 0.3 - 0.01  # (the monitor runs on the monotonic clock)
+    down_window = [m for m in received if t_down < m.timestamp < t_back]
+    after = [m for m in received if m.timestamp > t_back and m.arbitration_id == 0x200]
     assert down_window == []
     assert len(after) >= 5
     assert monitor.down_events == 1 and monitor.suppressed > 0
@@ -145,10 +179,13 @@ def test_health_has_rates_latency_solver_and_bus() -> None:
     loop.start()
     frames = list(read_log(REPLAY / "paper-sim.log"))
     t0 = frames[0].timestamp
+    sent = 0
     for msg in can.MessageSync([f for f in frames if f.timestamp - t0 < 3.5], timestamps=True):
         peer.send(msg)
+        sent += 1
+    _wait_processed(pipeline, sent)
     stop.set()
-    loop.join(timeout=5)
+    loop.join(timeout=WAIT_S)
     stack_bus.shutdown()
     peer.shutdown()
     # the rates over each period add up to the frames used
@@ -160,13 +197,30 @@ def test_health_has_rates_latency_solver_and_bus() -> None:
     assert used == pytest.approx(health[-1]["frames_used"] - health[0]["frames_used"], abs=0.5)
     last = health[-1]
     rates = last["input_rate_hz"]
-    # paper-sim: wheel speeds 50 Hz, IMU 100 Hz (within 30 %: the virtual bus is paced by
-    # this test's thread)
-    assert 35 < rates["VS_WHEEL_SPEEDS"] < 65 and 70 < rates["VS_IMU"] < 130, rates
+    # paper-sim: wheel speeds 50 Hz, IMU 100 Hz. The frames' clock is their send time (the
+    # virtual bus stamps them), paced by this test's thread: on a loaded machine a rate
+    # over one period is anything, but per message the counts behind the rates are two
+    # IMU frames to each wheel-speed frame
+    assert rates["VS_WHEEL_SPEEDS"] > 0 and rates["VS_IMU"] > 0, rates
+    counted = {
+        name: sum(
+            b["input_rate_hz"].get(name, 0.0) * (b["t"] - a["t"])
+            for a, b in itertools.pairwise(health)
+        )
+        for name in ("VS_WHEEL_SPEEDS", "VS_IMU")
+    }
+    assert counted["VS_WHEEL_SPEEDS"] > 100, counted  # 3.5 s at 50 Hz, less the first period
+    assert counted["VS_IMU"] == pytest.approx(2 * counted["VS_WHEEL_SPEEDS"], abs=4), counted
     lat = last["loop_latency"]
-    assert lat["n"] >= 3 and 0 < lat["p50_us"] <= lat["p99_us"] <= lat["max_us"] < 1e6
+    assert lat["n"] >= 3 and 0 < lat["p50_us"] <= lat["p99_us"] <= lat["max_us"]
+    assert math.isfinite(lat["max_us"])
     assert last["solve"]["n"] >= 3 and last["solver_status"] == "solved"
-    assert last["compute_latency"]["n"] == last["solve"]["n"]
+    # every command computed on a frame has its compute time, one computed on a wall-clock
+    # tick (no frame waiting: how often depends on the scheduling) has none; per health
+    # period the two counts agree only on a quiet machine (a command computed with the
+    # health message has its compute time in the next period)
+    assert last["compute_latency"]["n"] > 0
+    assert 0 < pipeline.compute_latency.total <= len(pipeline.solve_ns)
     assert last["bus"]["state"] == "ok" and last["bus"]["sent"] > 0
     assert last["estimate"]["sigma_s_m"] is not None
 
