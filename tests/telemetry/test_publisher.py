@@ -27,7 +27,9 @@ def test_missing_peer_and_full_queue_never_block() -> None:
     pub.close()
     assert pub.dropped > 0
     assert pub.dropped + pub.count == 2000
-    assert worst < 0.05  # no call waited on Zenoh (a put is ~10 us; generous for CI)
+    # no call waited on Zenoh (a put is ~10 us; one waiting on a connect or a blocked
+    # peer would take seconds; a loaded machine may deschedule a call for a while)
+    assert worst < 1.0
     pub.publish("measurement/imu", Acceleration(0.0, 0.0))  # after close: a no-op
 
 

@@ -23,8 +23,9 @@ from vehicle_stack.telemetry.recorder import Recorder, read_mcap, read_mcap_tole
 from vehicle_stack.telemetry.session import RecordedRun
 from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint, zenoh_config
 
+WAIT_S = 60.0  # for what a loaded machine may delay; the tests go on as soon as it came
 
-# ----------------------------------------------------------------------- recorder, lossless
+
 def _publish_paced(pub: TelemetryPublisher, n: int, rate_hz: float) -> None:
     """Message i: wheel speeds (even i) or IMU (odd i) with i in a field, at rate_hz."""
     start = time.perf_counter()
@@ -48,12 +49,19 @@ def _lossless(tmp_path: Path, seconds: float) -> None:
     second: list[str] = []
     other = zenoh.open(zenoh_config(listen=[free_tcp_endpoint()], connect=[run.endpoint]))
     sub = other.declare_subscriber("vehicle/**", lambda s: second.append(str(s.key_expr)))
+    # declared after the subscriber, on the same session: once the publisher's session gets
+    # an answer from it, the subscription has arrived there too (however slow the machine)
+    probe = other.declare_queryable("test/second", lambda q: q.reply(q.key_expr, b"here"))
     try:
-        assert run.publisher.wait_matched(10.0)
-        time.sleep(0.2)  # the second session's subscription to arrive too
+        assert run.publisher.wait_matched(WAIT_S)
+        deadline = time.monotonic() + WAIT_S
+        while not run.publisher.query("test/second") and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert run.publisher.query("test/second") == [b"here"]
         _publish_paced(run.publisher, n, 200.0)
         result = run.finish()
     finally:
+        probe.undeclare()
         sub.undeclare()
         other.close()
         if run.proc.poll() is None:  # a failure above: leave no recorder behind
@@ -100,16 +108,19 @@ def test_kill_9_keeps_everything_up_to_the_last_flush(tmp_path: Path) -> None:
     out = tmp_path / "killed.mcap"
     run = RecordedRun(out, "test", TelemetryConfig(), lossless=False, flush_s=0.2)
     try:
-        assert run.publisher.wait_matched(10.0)
+        assert run.publisher.wait_matched(WAIT_S)
         _publish_paced(run.publisher, 1000, 2000.0)
         run.publisher.drain()
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + WAIT_S
         while time.monotonic() < deadline:
             stats = run.recorder_stats()
             if stats is not None and stats["written"] == 1000:
                 break
             time.sleep(0.05)
-        time.sleep(0.6)  # past the flush period
+        # until a flush has put them all in the file (every flush_s; a loaded machine may
+        # run the recorder late, so the test waits for the flush instead of timing it)
+        while len(read_mcap_tolerant(out)) < 1000 and time.monotonic() < deadline:
+            time.sleep(0.05)
         os.kill(run.proc.pid, signal.SIGKILL)
         run.proc.wait()
     finally:
@@ -126,7 +137,7 @@ def test_recorder_exit_json_on_sigterm(tmp_path: Path) -> None:
     out = tmp_path / "empty.mcap"
     run = RecordedRun(out, "test", TelemetryConfig())
     run.proc.send_signal(signal.SIGTERM)
-    stdout, _ = run.proc.communicate(timeout=20)
+    stdout, _ = run.proc.communicate(timeout=WAIT_S)
     run.publisher.close()
     assert run.proc.returncode == 0
     assert json.loads(stdout) == {
@@ -148,10 +159,10 @@ def test_recorder_rotates_files_by_size(tmp_path: Path) -> None:
     writer = threading.Thread(target=rec.run)
     writer.start()
     try:
-        assert pub.wait_matched(10.0)
+        assert pub.wait_matched(WAIT_S)
         _publish_paced(pub, 3000, 3000.0)
         pub.drain()
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + WAIT_S
         while rec.received < 3000 and time.monotonic() < deadline:
             time.sleep(0.02)
     finally:
