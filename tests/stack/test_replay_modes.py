@@ -14,9 +14,14 @@ import can
 import pytest
 
 from tests.bad_input.helpers import with_sidecars
-from tests.conftest import REPLAY_DIR
+from tests.conftest import REPLAY_DIR, make_pipeline
+from vehicle_stack.can.codec import Codec
 from vehicle_stack.cli import main
+from vehicle_stack.config import Config
 from vehicle_stack.io.logs import read_log, write_log
+from vehicle_stack.planning.reference import References
+from vehicle_stack.stack import replay as replay_module
+from vehicle_stack.stack.pipeline import MAX_GAP_S
 
 PAPER = REPLAY_DIR / "paper-sim.log"
 
@@ -152,6 +157,64 @@ def test_realtime_pacing_survives_a_bogus_stamp_far_ahead(
     t0 = time.perf_counter()
     r = replay(capsys, str(log), "--realtime")
     wall = time.perf_counter() - t0
-    assert 0.9 * duration <= wall <= duration + 1.0 + 2.0  # + MAX_GAP_S, + start-up
+    # paced (at least the log's duration), and not the 60 s MessageSync would sleep: the
+    # upper bound is 10x the measured 2-3 s (the start-up and the pacing of a loaded
+    # machine); the waiting itself is checked exactly on a virtual clock below
+    assert 0.9 * duration <= wall < 30.0
     assert r["frames_rejected"] == {"timestamp_ahead": 1}
     assert r["commands_sha256"] == fast["commands_sha256"]
+
+
+class VirtualTime:
+    """``time`` as stack/replay.py sees it in the test below: perf_counter is a virtual
+    clock and sleep advances it (by exactly what was asked)."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+        self.slept: list[float] = []
+
+    def perf_counter(self) -> float:
+        return self.now
+
+    def sleep(self, s: float) -> None:
+        self.slept.append(s)
+        self.now += s
+
+
+def test_paced_waits_for_a_bogus_stamp_at_most_max_gap_on_a_virtual_clock(
+    monkeypatch: pytest.MonkeyPatch, codec: Codec, paper_references: References
+) -> None:
+    """``paced`` (what --realtime runs) with the real pipeline, on a virtual clock: every
+    frame is handed on at its log time, the one stamped 1000 s ahead after MAX_GAP_S past
+    the pipeline's clock, and the pacing goes on at the log times after it."""
+    clock = VirtualTime()
+    monkeypatch.setattr(replay_module, "time", clock)
+    frames = first_frames(2.0)
+    k = 50  # at 0.3 s: 1.7 s of frames after it, 1 s of them overtaken
+    bogus = can.Message(
+        timestamp=frames[k].timestamp + 1000.0, arbitration_id=0x100, data=frames[0].data
+    )
+    pipeline = make_pipeline(Config(), codec, paper_references)
+    handed = []
+    for f in replay_module.paced([*frames[:k], bogus, *frames[k:]], pipeline):
+        handed.append(clock.now)
+        pipeline.process(f)
+    assert len(handed) == len(frames) + 1
+    assert pipeline.rejected == {"timestamp_ahead": 1}
+    t0 = frames[0].timestamp
+    offsets = [f.timestamp - t0 for f in frames]
+    at = [*handed[:k], *handed[k + 1 :]]  # the good frames
+    # never early (sleeps shorter than 0.1 ms are skipped), never late on a virtual clock
+    assert all(t >= off - 1e-4 for t, off in zip(at, offsets, strict=True))
+    assert handed[:k] == pytest.approx(offsets[:k], abs=1e-4)
+    # the bogus frame: MAX_GAP_S past the clock (the last good frame's time), no more
+    assert handed[k] == pytest.approx(offsets[k - 1] + MAX_GAP_S, abs=1e-9)
+    # after it: the frames it overtook at once, the rest at their log times again
+    after = list(zip(at[k:], offsets[k:], strict=True))
+    overtaken = [t for t, off in after if off <= handed[k]]
+    later = [(t, off) for t, off in after if off > handed[k]]
+    assert len(overtaken) > 100 and all(t == handed[k] for t in overtaken)
+    assert len(later) > 100
+    assert all(t == pytest.approx(off, abs=1e-4) for t, off in later)
+    assert clock.now == pytest.approx(offsets[-1], abs=1e-4)
+    assert max(clock.slept) <= MAX_GAP_S + 1e-9
