@@ -20,7 +20,7 @@ lint: setup-test
 	$(VENV)/mypy vehicle_stack
 
 test: lint
-	$(VENV)/python -m pytest -q
+	$(VENV)/python -m pytest -q --durations=25
 
 clean:
 	rm -rf out .pytest_cache .mypy_cache .ruff_cache

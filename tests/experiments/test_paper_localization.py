@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 
+@pytest.mark.slow
 def test_experiment_paper_localization_rows(tmp_path, capsys) -> None:
     import json
 

@@ -35,6 +35,8 @@ TS = Config().mpc.ts_s
 NO_PEER_S = 3.0  # the stack runs alone this long before the first recorder starts
 AFTER_KILL_S = 2.0  # and on, with no recorder, after the kill
 
+pytestmark = pytest.mark.slow  # one live run with three processes for all: ~15 s
+
 
 @dataclass
 class Proc:

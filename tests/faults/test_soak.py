@@ -110,6 +110,7 @@ def check(result: Soak) -> None:
     assert result.p99_last_us <= 10.0 * result.p99_first_us, result
 
 
+@pytest.mark.slow
 def test_soak_bundled_drive_4_min() -> None:
     route = Route.load_csv(REPLAY_DIR / "paper-sim.route.csv")
     gm = GradeMap.load_csv(REPLAY_DIR / "paper-sim.map.csv")

@@ -125,6 +125,7 @@ def _cli(capsys: pytest.CaptureFixture[str], *args: str) -> dict[str, Any]:
     return out
 
 
+@pytest.mark.slow
 def test_simulate_closed_loop_cli_is_deterministic(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

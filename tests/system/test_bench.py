@@ -41,6 +41,7 @@ def check(result: dict, figures: list[str]) -> None:
         assert row["value"] > 0
 
 
+@pytest.mark.slow
 def test_quick_bench_of_the_offline_figures(tmp_path: Path) -> None:
     figures = ["decode", "ekf", "mpc"]  # dp_plan, replay, ...: the long test
     result = run_bench(tmp_path, ",".join(figures))

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import can
+import pytest
 
 from tests.conftest import REPLAY_DIR, make_pipeline
 from vehicle_stack.can.codec import Codec
@@ -96,6 +97,7 @@ def _live_loop_latency(
     }
 
 
+@pytest.mark.slow
 def test_control_loop_is_not_slower_with_the_recorder_dead_or_absent(
     tmp_path: Path, codec: Codec, paper_references: References
 ) -> None:

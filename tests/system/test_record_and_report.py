@@ -7,6 +7,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from tests.conftest import ReplayRun, SimulatedLog, replay_json
 from tests.system.test_deploy import layout_paths
 from tests.telemetry.test_schemas import DESIGN_TOPICS
@@ -14,6 +16,7 @@ from vehicle_stack.telemetry.recorder import read_mcap
 from vehicle_stack.telemetry.report import make_report
 
 
+@pytest.mark.slow
 def test_replay_record_holds_every_published_message(
     tmp_path: Path, paper_log: SimulatedLog, paper_replay: ReplayRun
 ) -> None:

@@ -41,7 +41,7 @@ PART_S = 20.0  # each half of the drive
 DOWN_S = 3.0  # vcan0 down this long between the halves
 CMD_ID = 0x200
 
-pytestmark = pytest.mark.vcan
+pytestmark = [pytest.mark.vcan, pytest.mark.slow]  # one VM boot: ~2.5 min
 
 INNER = r"""
 set -u

@@ -91,6 +91,7 @@ def _lossless(tmp_path: Path, seconds: float) -> None:
     assert len(second) == n
 
 
+@pytest.mark.slow
 def test_recorder_is_lossless_at_200_per_s(tmp_path: Path) -> None:
     _lossless(tmp_path, 10.0)
 
