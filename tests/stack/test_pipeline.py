@@ -1,13 +1,20 @@
-"""The pipeline (stack/pipeline.py) fed frame by frame."""
+"""The pipeline (stack/pipeline.py) fed frame by frame: what it sends and when, every frame
+accounted for, its clock (a frame far ahead, a real silence) and its bounded history."""
 
 from __future__ import annotations
 
+import copy
+from dataclasses import replace
+
 import can
+import numpy as np
 import pytest
 
-from tests.conftest import REPLAY_DIR
+from tests.conftest import REPLAY_DIR, make_pipeline
+from vehicle_stack.can.codec import Codec
 from vehicle_stack.config import Config
 from vehicle_stack.planning.reference import References
+from vehicle_stack.stack.pipeline import Pipeline
 
 
 def test_a_bounded_history_keeps_memory_flat_and_the_metrics_equal() -> None:
@@ -107,3 +114,152 @@ def test_a_real_silence_is_a_gap_after_the_frames_agree() -> None:
     assert pipeline.gaps == pipeline.clock_steps == 1
     summary = pipeline.ekf_errors.summary()
     assert summary["max_error_m"] < 20.0  # bridged, not dropped (8 s at 15 m/s = 120 m)
+
+
+# ------------------------------------------------------------- frames in, frames out
+T_BASE = 1_780_000_000.0
+WHEELS = {f"WHEEL_SPEED_{x}": 5.0 for x in ("FL", "FR", "RL", "RR")}
+
+
+def synthetic(codec: Codec, seconds: float, wheels_from_s: float = 0.0) -> list[can.Message]:
+    """IMU frames at 100 Hz from T_BASE, wheel speeds at 50 Hz (3 ms after an IMU frame)
+    from ``wheels_from_s`` on: a drive at 5 m/s."""
+    frames = []
+    for k in range(round(seconds * 100)):
+        t = T_BASE + 0.01 * k
+        frames.append(codec.frame("VS_IMU", {"ACCEL_LONG": 0.1}, k, t))
+        if k % 2 == 0 and 0.01 * k >= wheels_from_s:
+            frames.append(codec.frame("VS_WHEEL_SPEEDS", WHEELS, k // 2, t + 0.003))
+    return frames
+
+
+def sent_by_id(pipeline: Pipeline, frames: list[can.Message]) -> dict[int, list[float]]:
+    """The times (s since T_BASE) of what the pipeline sends, by frame id."""
+    out: dict[int, list[float]] = {0x200: [], 0x300: []}
+    for f in frames:
+        for m in pipeline.process(f):
+            out[m.arbitration_id].append(m.timestamp - T_BASE)
+    return out
+
+
+def bundled_frames(seconds: float) -> list[can.Message]:
+    from vehicle_stack.io.logs import read_log
+
+    frames = []
+    for f in read_log(REPLAY_DIR / "paper-sim.log"):
+        if frames and f.timestamp - frames[0].timestamp > seconds:
+            break
+        frames.append(f)
+    return frames
+
+
+def test_commands_at_the_control_period_once_the_first_wheel_speed_arrived(
+    codec: Codec, paper_references: References
+) -> None:
+    """No command before the first wheel speed (the estimator has no speed), one with it,
+    then one every Ts: at the first frame on or after each tick."""
+    pipeline = make_pipeline(Config(), codec, paper_references)
+    ts = pipeline.config.mpc.ts_s
+    frames = synthetic(codec, 6.0, wheels_from_s=1.5)
+    cmds = np.array(sent_by_id(pipeline, frames)[0x200])
+    first_wheel = next(f for f in frames if f.arbitration_id == 0x100).timestamp - T_BASE
+    assert first_wheel == pytest.approx(1.503)
+    assert cmds[0] == pytest.approx(first_wheel, abs=1e-6)
+    ticks = first_wheel + ts * np.arange(cmds.size)
+    assert np.all(cmds >= ticks - 1e-6) and np.all(cmds < ticks + 0.01)  # a frame is 10 ms
+    last = frames[-1].timestamp - T_BASE
+    assert cmds.size == int((last - first_wheel) / ts) + 1 == 23
+    assert pipeline.n_commands == cmds.size and not pipeline.rejected
+
+
+def test_status_once_a_second_from_the_first_frame(
+    codec: Codec, paper_references: References
+) -> None:
+    pipeline = make_pipeline(Config(), codec, paper_references)
+    assert pipeline.config.status_period_s == 1.0
+    status = sent_by_id(pipeline, synthetic(codec, 5.0))[0x300]
+    assert status == pytest.approx([0.0, 1.0, 2.0, 3.0, 4.0], abs=1e-6)
+
+
+def test_no_command_without_a_route_or_a_command_message(
+    codec: Codec, paper_references: References
+) -> None:
+    """The estimator and the status run all the same (the status still at 1 Hz)."""
+    profile = replace(codec.profile, command=None)
+    for pipeline in (
+        make_pipeline(Config(), codec, None),  # no route: nothing to track
+        make_pipeline(Config(), Codec(profile), paper_references),  # a car taking none
+    ):
+        frames = synthetic(codec, 3.0)
+        sent = sent_by_id(pipeline, frames)
+        assert sent[0x200] == [] and pipeline.n_commands == 0
+        assert sent[0x300] == pytest.approx([0.0, 1.0, 2.0], abs=1e-6)
+        assert pipeline.used == pipeline.frames == len(frames)
+        assert pipeline.estimator.dead_reckoning.position_at(2.99) == pytest.approx(
+            5.0 * (2.99 - 0.003), abs=0.05
+        )
+
+
+def test_the_same_frames_twice_give_identical_command_frames(
+    codec: Codec, paper_references: References
+) -> None:
+    frames = bundled_frames(60.0)
+    runs = []
+    for _ in range(2):
+        pipeline = make_pipeline(Config(), codec, paper_references)
+        runs.append(
+            [
+                (m.timestamp, m.arbitration_id, bytes(m.data))
+                for f in frames
+                for m in pipeline.process(f)
+            ]
+        )
+    assert runs[0] == runs[1]
+    assert sum(fid == 0x200 for _, fid, _ in runs[0]) > 250
+
+
+def test_every_frame_is_used_or_rejected_with_its_reason(
+    codec: Codec, paper_references: References
+) -> None:
+    """The bundled drive's first 30 s with what a real bus also brings (an error frame, a
+    remote frame, another ECU's id, a repeated counter, a bad checksum, a frame from 1 s
+    ago): after every frame, frames == used + the rejected; each bad frame is rejected for
+    its reason, and the commands are those of the clean drive."""
+    clean = bundled_frames(30.0)
+    at = {1000: "error", 1500: "remote", 2000: "unknown", 2500: "repeat", 3000: "bad", 3500: "old"}
+    dirty: list[can.Message] = []
+    for i, f in enumerate(clean):
+        kind = at.get(i)
+        t = dirty[-1].timestamp if dirty else f.timestamp
+        if kind == "error":
+            dirty.append(can.Message(timestamp=t, is_error_frame=True, data=bytes(8)))
+        elif kind == "remote":
+            dirty.append(can.Message(timestamp=t, arbitration_id=0x100, is_remote_frame=True))
+        elif kind == "unknown":
+            dirty.append(can.Message(timestamp=t, arbitration_id=0x7FF, data=bytes(8)))
+        elif kind == "repeat":
+            dirty.append(copy.deepcopy(dirty[-1]))
+        elif kind == "bad":
+            bad = copy.deepcopy(f)
+            bad.data[0] ^= 0x01
+            dirty.append(bad)
+        elif kind == "old":
+            dirty.append(copy.deepcopy(clean[i - 200]))  # ~1.2 s behind the clock
+        dirty.append(f)
+    pipeline = make_pipeline(Config(), codec, paper_references)
+    out = []
+    for n, f in enumerate(dirty, start=1):
+        out += [
+            (m.timestamp, bytes(m.data)) for m in pipeline.process(f) if m.arbitration_id == 0x200
+        ]
+        assert pipeline.frames == n == pipeline.used + sum(pipeline.rejected.values())
+    assert pipeline.used == len(clean)
+    assert pipeline.rejected == {
+        "error_frame": 1,
+        "remote_frame": 1,
+        "unknown_id": 1,
+        "counter_repeat": 1,
+        "checksum": 1,
+        "timestamp_backwards": 1,
+    }
+    assert out == _commands_of(clean)
