@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import astuple
 
 import numpy as np
 import pytest
@@ -189,3 +190,86 @@ def test_a_long_silence_of_every_input_is_bridged_not_dropped(kind: str) -> None
     assert abs(e) < 0.25 * driven  # not dropped
     dr_error = est.dead_reckoning.position_at(108.99) - float(np.interp(108.99, d.t, d.s))
     assert abs(dr_error) < 0.25 * driven
+
+
+# --------------------------------------------------------------- the facade's modes
+@pytest.mark.parametrize(
+    ("kind", "with_map", "mode"),
+    [
+        ("ekf", True, EstimatorMode.EKF),
+        ("map_odometry", True, EstimatorMode.MAP_ODOMETRY),
+        ("dead_reckoning", True, EstimatorMode.DEAD_RECKONING),
+        ("ekf", False, EstimatorMode.DEAD_RECKONING),
+        ("map_odometry", False, EstimatorMode.DEAD_RECKONING),
+    ],
+)
+def test_the_mode_follows_the_kind_and_the_map(kind: str, with_map: bool, mode: EstimatorMode):
+    """The configured filter runs only with a grade map; without one, or as
+    ``dead_reckoning``, the estimate is the velocity integration (no variance)."""
+    gm = random_map(4000.0, 8)
+    d = simulate(gm, 8, duration=60.0, bias=NO_BIAS)
+    est = estimator(gm if with_map else None, kind=kind)
+    assert est.map_aided == (mode != EstimatorMode.DEAD_RECKONING)
+    feed(est, d)
+    t = float(d.t[-1])
+    e = est.estimate(t)
+    assert est.mode(t) == e.mode == mode
+    assert est.degraded(t) == ()
+    if mode == EstimatorMode.DEAD_RECKONING:
+        assert e.s_m == est.dead_reckoning.position_at(t) and math.isnan(e.p_ss)
+    else:
+        assert math.isfinite(e.p_ss) and e.p_ss > 0.0
+    assert abs(e.s_m - d.s[-1]) < 0.01 * d.s[-1]  # ~650 m driven
+
+
+def test_before_any_input_everything_is_stale() -> None:
+    est = estimator(random_map(4000.0, 8), kind="ekf")
+    assert est.degraded(0.0) == ("wheels_stale", "imu_stale")
+    assert est.mode(0.0) == EstimatorMode.EKF_PREDICT_ONLY
+    e = est.estimate(0.0)
+    assert (e.s_m, e.v_mps) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("kind", ["ekf", "map_odometry"])
+def test_stale_imu_is_flagged_and_the_wheels_carry_on(kind: str) -> None:
+    """The IMU silent for 2 s while the wheel speeds go on: ``imu_stale`` only, the mode
+    unchanged (the EKF predicts at constant speed with a larger process noise), the
+    estimate still on the drive; nothing flagged once the IMU is back."""
+    gm = random_map(4000.0, 9)
+    d = simulate(gm, 9, duration=90.0, bias=NO_BIAS)
+    est, ref = estimator(gm, kind=kind), estimator(gm, kind=kind)
+    feed(ref, d, 0.0, 62.0)  # the same drive with the IMU
+    feed(est, d, 0.0, 60.0)
+    for k in np.flatnonzero((d.t >= 60.0) & (d.t < 62.0)).tolist():
+        if k % 2 == 0:
+            est.on_wheel_speed(float(d.t[k]), float(d.v_wheel[k // 2]))
+    t = 61.98
+    assert est.degraded(t) == ("imu_stale",)
+    assert est.mode(t) == (EstimatorMode.EKF if kind == "ekf" else EstimatorMode.MAP_ODOMETRY)
+    assert abs(error(est, d, t) - error(ref, d, t)) < 0.3
+    feed(ref, d, 62.0, 90.0)
+    feed(est, d, 62.0, 90.0)
+    assert est.degraded(89.9) == ()
+    assert abs(error(est, d, 89.9) - error(ref, d, 89.9)) < 0.3
+
+
+@pytest.mark.parametrize("kind", ["map_odometry", "dead_reckoning"])
+def test_non_finite_inputs_are_refused_and_counted_by_every_kind(kind: str) -> None:
+    """As for the EKF above: refused, counted, and the estimate bit for bit that of the
+    drive without them."""
+    gm = random_map(4000.0, 4)
+    d = simulate(gm, 4, duration=60.0, bias=NO_BIAS)
+    clean, dirty = estimator(gm, kind=kind), estimator(gm, kind=kind)
+    feed(clean, d)
+    for k in range(d.t.size):
+        dirty.on_accel(float(d.t[k]), float(d.a_sensor[k]))
+        if k % 2 == 0:
+            dirty.on_wheel_speed(float(d.t[k]), float(d.v_wheel[k // 2]))
+        if k % 1000 == 500:
+            dirty.on_accel(float(d.t[k]), math.inf)
+            dirty.on_wheel_speed(float(d.t[k]), math.nan)
+            dirty.on_wheel_speed(-math.inf, 10.0)
+    assert dirty.rejected == {"non_finite_accel": 6, "non_finite_wheel_speed": 12}
+    t = float(d.t[-1])
+    np.testing.assert_equal(astuple(dirty.estimate(t)), astuple(clean.estimate(t)))
+    assert dirty.mode(t) == clean.mode(t) and dirty.degraded(t) == clean.degraded(t) == ()
