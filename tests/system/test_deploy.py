@@ -1,6 +1,6 @@
 """deploy/: the example config is the built-in defaults, key for key; the systemd units
 pass ``systemd-analyze verify``; the Foxglove layout plots fields the schemas have (the
-MCAP side is checked in tests/test_telemetry.py against a recorded replay)."""
+MCAP side is checked in tests/system/test_record_and_report.py against a recorded replay)."""
 
 from __future__ import annotations
 

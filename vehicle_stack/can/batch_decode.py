@@ -4,7 +4,7 @@ The frames of one id are stacked as an (n, length) uint8 array, read as one 64-b
 integer per frame and byte order, and each signal is taken out with the shift and mask
 of its ``bit_layout`` (start bit, length, byte order, sign from the DBC), then scaled as
 cantools does: the same values as ``Message.decode(data, decode_choices=False)`` frame by
-frame (tests/test_batch_decode.py checks the bundled drives). Frames up to 8 bytes;
+frame (tests/can/test_batch_decode.py checks the bundled drives). Frames up to 8 bytes;
 multiplexed messages and float signals are not handled (``message_layout`` is None).
 
 The replay itself still decodes frame by frame: the pipeline checks and uses each frame

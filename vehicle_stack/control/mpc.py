@@ -186,7 +186,7 @@ class TrackingMpc:
                 qp.hi,
                 verbose=False,
                 warm_starting=True,
-                polishing=True,  # exact active-set solution: see tests/test_mpc_dense.py
+                polishing=True,  # exact active-set solution: see tests/control/test_mpc_dense.py
                 **OSQP_SETTINGS,
             )
         else:
