@@ -167,7 +167,7 @@ def test_without_the_wheel_check_the_failed_wheel_costs_metres() -> None:
     """What the wheel check is worth: with it off, one wheel reading zero for 10 s makes
     v_m a quarter low and the position 25 m off (the check keeps it within 1 m)."""
     off = replace(CFG, monitor=replace(MON, wheel_tol_mps=1e9))
-    import faults.sim_runs as sim_runs
+    import tests.faults.sim_runs as sim_runs
 
     sim_runs_cfg = sim_runs.CFG
     sim_runs.CFG = off
