@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 
 from vehicle_stack.can.codec import Codec
@@ -42,6 +43,7 @@ class Recorder(GradeMapEKF):
         return inn
 
 
+@pytest.mark.slow
 def test_paper_ekf_agrees_with_filterpy_on_a_whole_drive() -> None:
     log = REPLAY / "paper-sim.log"
     gm = GradeMap.load_csv(REPLAY / "paper-sim.map.csv")

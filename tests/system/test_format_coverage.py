@@ -42,6 +42,7 @@ def test_every_python_can_fixture_replays_and_counts_add_up(capsys, name: str) -
     shutil.which("log2asc") is None or shutil.which("asc2log") is None,
     reason="can-utils (log2asc, asc2log) not installed: apt-get install can-utils",
 )
+@pytest.mark.slow
 def test_logs_converted_by_can_utils_give_the_same_commands(tmp_path: Path, capsys) -> None:
     original = REPLAY / "paper-sim.log"
     side = [
