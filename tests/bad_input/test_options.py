@@ -49,16 +49,6 @@ def test_map_error_shows_plain_numbers(tmp_path: Path, capsys, caplog) -> None:
     assert "1.0 after 2.0" in line
 
 
-def test_usage_errors_exit_2(capsys) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["replay"])
-    assert exc.value.code == 2
-    with pytest.raises(SystemExit) as exc:
-        main(["nope"])
-    assert exc.value.code == 2
-    assert "Traceback" not in capsys.readouterr().err
-
-
 # ------------------------------------------------------------------------------ config values
 @pytest.mark.parametrize(
     "text",

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from vehicle_stack.cli import main
-from vehicle_stack.planning.reference import Plan
+from vehicle_stack.io.route_files import load_plan
 
 PLAN_KEYS = {
     "energy_kwh",
@@ -39,7 +39,7 @@ def test_cli_plan_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert data["energy_saving_pct"] == pytest.approx(
         100 * (1 - data["energy_kwh"] / data["baseline_energy_kwh"])
     )
-    plan = Plan.load_csv(out)
+    plan = load_plan(out)
     assert plan.s_m[0] == 0.0 and plan.s_m[-1] == 12000.0
     assert plan.v_ref_mps[0] == 0.0 and plan.v_ref_mps[-1] == 0.0
     assert math.isclose(plan.t_s[-1], data["trip_time_s"], rel_tol=1e-6)

@@ -22,7 +22,7 @@ def test_ekf_covariance_stays_symmetric_positive_definite() -> None:
         if k % 2 == 0:
             ekf.update_speed(10.0 + rng.normal(0, 0.05), 0.05)
         if k % 10 == 0:
-            ekf.update_theta(math.asin(gm.grade_at(100 + 0.1 * k)), 0.45, 0.005)
+            ekf.update_theta(math.asin(gm.grade_at(100 + 0.1 * k)), 0.45, lambda y, var: 0.005)
     assert np.allclose(ekf.P, ekf.P.T, atol=1e-12)
     assert np.all(np.linalg.eigvalsh(ekf.P) > 0)
 

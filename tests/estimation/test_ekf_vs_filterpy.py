@@ -19,7 +19,7 @@ from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config, EstimatorConfig
 from vehicle_stack.estimation.ekf import GradeMapEKF
 from vehicle_stack.io.logs import read_log
-from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.io.map_files import load_grade_map
 from vehicle_stack.model.vehicle import G
 from vehicle_stack.stack.pipeline import Pipeline
 
@@ -46,14 +46,14 @@ class Recorder(GradeMapEKF):
 @pytest.mark.slow
 def test_paper_ekf_agrees_with_filterpy_on_a_whole_drive() -> None:
     log = REPLAY / "paper-sim.log"
-    gm = GradeMap.load_csv(REPLAY / "paper-sim.map.csv")
+    gm = load_grade_map(REPLAY / "paper-sim.map.csv")
     cfg = Config(estimator=EstimatorConfig(kind="ekf", map_matching=False, theta_updates=True))
     pipeline = Pipeline(cfg, Codec(load_profile("vehicle_stack")), gm, None)
     est = pipeline.estimator
-    assert est.ekf is not None and est.ekf.n == 2
+    assert est.filter is not None and est.filter.n == 2
     rec = Recorder(gm, cfg.estimator.noise, cfg.estimator.s0_m, 0.0, False, False, False)
     rec.ops = []
-    est.ekf = rec
+    est.filter = rec
     for frame in read_log(log):
         pipeline.process(frame)
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vehicle_stack.commands.plan import load_inputs
+from vehicle_stack.io.plan_inputs import load_inputs
 from vehicle_stack.model.vehicle import (
     J_PER_KWH,
     VehicleParams,

@@ -13,16 +13,17 @@ from pathlib import Path
 import can
 import pytest
 
+from vehicle_stack.can.bus import BusMonitor, error_classes, link_probe, sysfs_link
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.logs import read_log
-from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_route
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.planning.reference import References
-from vehicle_stack.planning.route import Route
-from vehicle_stack.stack.live import BusMonitor, error_classes, open_bus, run_loop, sysfs_link
+from vehicle_stack.stack.live import bus_health, open_bus, run_loop
 from vehicle_stack.stack.pipeline import Pipeline
 
 REPLAY = Path(__file__).resolve().parents[2] / "replay"
@@ -51,11 +52,15 @@ def _wait_processed(pipeline: Pipeline, n: int) -> None:
     assert pipeline.frames == n
 
 
-def _paper_pipeline(publish: object = None) -> tuple[Codec, Pipeline]:
+def _paper_pipeline(
+    publish: object = None, monitor: BusMonitor | None = None
+) -> tuple[Codec, Pipeline]:
     codec = Codec(load_profile("vehicle_stack"))
-    gm = GradeMap.load_csv(REPLAY / "paper-sim.map.csv")
-    refs = References(Route.load_csv(REPLAY / "paper-sim.route.csv"), gm)
-    return codec, Pipeline(Config(), codec, gm, refs, publish=publish)  # type: ignore[arg-type]
+    gm = load_grade_map(REPLAY / "paper-sim.map.csv")
+    refs = References(load_route(REPLAY / "paper-sim.route.csv"), gm)
+    health = bus_health(monitor) if monitor is not None else None
+    pipeline = Pipeline(Config(), codec, gm, refs, publish=publish, bus_health=health)  # type: ignore[arg-type]
+    return codec, pipeline
 
 
 def test_live_loop_on_a_virtual_bus_commands_and_stops_safely() -> None:
@@ -93,7 +98,7 @@ def test_live_loop_on_a_virtual_bus_commands_and_stops_safely() -> None:
     assert len(cmds) >= 10
     assert CommandMode.TRACKING in modes
     assert modes[-1] == CommandMode.SAFE_COAST  # the stop command
-    assert result["s"].sent == len(pipeline.commands) + pipeline._status_counter
+    assert result["s"].sent == len(pipeline.commands) + pipeline.status_frames
     assert any(c.mode == CommandMode.SAFE_COAST for c in pipeline.commands[:-1])
 
 
@@ -112,9 +117,9 @@ def test_bus_down_sends_nothing_is_reported_and_recovers() -> None:
         if topic == "health":
             health.append(dict(msg))  # type: ignore[call-overload]
 
-    codec, pipeline = _paper_pipeline(publish)
     link = {"up": True}
     monitor = WatchedMonitor(link=lambda: link["up"], retry_s=0.3)
+    codec, pipeline = _paper_pipeline(publish, monitor)
     stack_bus = open_bus("virtual", "vs-live-down")
     peer = can.Bus(interface="virtual", channel="vs-live-down")
     stop = threading.Event()
@@ -171,11 +176,14 @@ def test_bus_down_sends_nothing_is_reported_and_recovers() -> None:
 
 def test_health_has_rates_latency_solver_and_bus() -> None:
     health: list[dict] = []
-    _, pipeline = _paper_pipeline(lambda t, m: health.append(m) if t == "health" else None)
     stack_bus = open_bus("virtual", "vs-live-health")
+    monitor = BusMonitor(link=link_probe(stack_bus))
+    _, pipeline = _paper_pipeline(lambda t, m: health.append(m) if t == "health" else None, monitor)
     peer = can.Bus(interface="virtual", channel="vs-live-health")
     stop = threading.Event()
-    loop = threading.Thread(target=run_loop, args=(stack_bus, pipeline, stop))
+    loop = threading.Thread(
+        target=run_loop, args=(stack_bus, pipeline, stop, 0.02, time.time, monitor)
+    )
     loop.start()
     frames = list(read_log(REPLAY / "paper-sim.log"))
     t0 = frames[0].timestamp
@@ -220,7 +228,7 @@ def test_health_has_rates_latency_solver_and_bus() -> None:
     # period the two counts agree only on a quiet machine (a command computed with the
     # health message has its compute time in the next period)
     assert last["compute_latency"]["n"] > 0
-    assert 0 < pipeline.compute_latency.total <= len(pipeline.solve_ns)
+    assert 0 < pipeline.health_windows.compute_latency.total <= len(pipeline.solve_ns)
     assert last["bus"]["state"] == "ok" and last["bus"]["sent"] > 0
     assert last["estimate"]["sigma_s_m"] is not None
 

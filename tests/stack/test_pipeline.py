@@ -23,15 +23,15 @@ def test_a_bounded_history_keeps_memory_flat_and_the_metrics_equal() -> None:
     from vehicle_stack.can.codec import Codec
     from vehicle_stack.can.profile import load_profile
     from vehicle_stack.io.logs import read_log
-    from vehicle_stack.maps.grade_map import GradeMap
-    from vehicle_stack.planning.route import Route
+    from vehicle_stack.io.map_files import load_grade_map
+    from vehicle_stack.io.route_files import load_route
     from vehicle_stack.stack.pipeline import Pipeline
     from vehicle_stack.stack.replay import read_manifest
 
     log = REPLAY_DIR / "paper-sim.log"
     manifest = read_manifest(log)
-    gm = GradeMap.load_csv(REPLAY_DIR / manifest["map"])
-    refs = References(Route.load_csv(REPLAY_DIR / manifest["route"]), gm, None)
+    gm = load_grade_map(REPLAY_DIR / manifest["map"])
+    refs = References(load_route(REPLAY_DIR / manifest["route"]), gm, None)
     codec = Codec(load_profile("vehicle_stack"))
     full = Pipeline(Config(), codec, gm, refs)
     bounded = Pipeline(Config(), codec, gm, refs, history=50)
@@ -55,14 +55,14 @@ def test_a_bounded_history_keeps_memory_flat_and_the_metrics_equal() -> None:
 def _paper_pipeline():
     from vehicle_stack.can.codec import Codec
     from vehicle_stack.can.profile import load_profile
-    from vehicle_stack.maps.grade_map import GradeMap
-    from vehicle_stack.planning.route import Route
+    from vehicle_stack.io.map_files import load_grade_map
+    from vehicle_stack.io.route_files import load_route
     from vehicle_stack.stack.pipeline import Pipeline
     from vehicle_stack.stack.replay import read_manifest
 
     manifest = read_manifest(REPLAY_DIR / "paper-sim.log")
-    gm = GradeMap.load_csv(REPLAY_DIR / manifest["map"])
-    refs = References(Route.load_csv(REPLAY_DIR / manifest["route"]), gm, None)
+    gm = load_grade_map(REPLAY_DIR / manifest["map"])
+    refs = References(load_route(REPLAY_DIR / manifest["route"]), gm, None)
     return Pipeline(Config(), Codec(load_profile("vehicle_stack")), gm, refs)
 
 
@@ -98,7 +98,7 @@ def test_a_real_silence_is_a_gap_after_the_frames_agree() -> None:
     """All frames missing for 8 s (a paused logger): the first CLOCK_STEP_FRAMES after it
     are held back, then the clock jumps (a gap) and the estimate bridges it."""
     from vehicle_stack.io.logs import read_log
-    from vehicle_stack.stack.pipeline import CLOCK_STEP_FRAMES
+    from vehicle_stack.stack.clock import CLOCK_STEP_FRAMES
 
     frames = []
     for f in read_log(REPLAY_DIR / "paper-sim.log"):
@@ -111,7 +111,7 @@ def test_a_real_silence_is_a_gap_after_the_frames_agree() -> None:
     for f in frames:
         pipeline.process(f)
     assert pipeline.rejected["timestamp_ahead"] == CLOCK_STEP_FRAMES
-    assert pipeline.gaps == pipeline.clock_steps == 1
+    assert pipeline.frame_clock.gaps == pipeline.frame_clock.steps == 1
     summary = pipeline.ekf_errors.summary()
     assert summary["max_error_m"] < 20.0  # bridged, not dropped (8 s at 15 m/s = 120 m)
 

@@ -21,7 +21,7 @@ from vehicle_stack.config import Config
 from vehicle_stack.io.logs import read_log, write_log
 from vehicle_stack.planning.reference import References
 from vehicle_stack.stack import replay as replay_module
-from vehicle_stack.stack.pipeline import MAX_GAP_S
+from vehicle_stack.stack.clock import MAX_GAP_S
 
 PAPER = REPLAY_DIR / "paper-sim.log"
 
@@ -196,7 +196,7 @@ def test_paced_waits_for_a_bogus_stamp_at_most_max_gap_on_a_virtual_clock(
     )
     pipeline = make_pipeline(Config(), codec, paper_references)
     handed = []
-    for f in replay_module.paced([*frames[:k], bogus, *frames[k:]], pipeline):
+    for f in replay_module.paced([*frames[:k], bogus, *frames[k:]], pipeline.frame_clock):
         handed.append(clock.now)
         pipeline.process(f)
     assert len(handed) == len(frames) + 1

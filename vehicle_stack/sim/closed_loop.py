@@ -39,15 +39,16 @@ from vehicle_stack.can.rx_checks import RxChecks
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
-from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.route_files import load_plan, load_route, save_plan
 from vehicle_stack.messages import CommandMode, Estimate
 from vehicle_stack.model.vehicle import traction_energy_kwh
 from vehicle_stack.planning import dp
-from vehicle_stack.planning.reference import Plan, References
-from vehicle_stack.planning.route import Route
+from vehicle_stack.planning.reference import Plan
+from vehicle_stack.sim import bus_layout as bus
 from vehicle_stack.sim.faults import Delivery, Fault, FaultInjector
 from vehicle_stack.sim.plant import grade_lookup, plant_step
-from vehicle_stack.sim.run import PLANT_DT
+from vehicle_stack.sim.run import PLANT_DT, steps_per_sample
 from vehicle_stack.sim.scenarios import (
     SCENARIOS,
     Scenario,
@@ -57,24 +58,24 @@ from vehicle_stack.sim.scenarios import (
     survey_map,
 )
 from vehicle_stack.sim.sensors import accelerometer, wheel_speeds
-from vehicle_stack.stack.pipeline import Pipeline
+from vehicle_stack.stack.build import StackInputs, build_pipeline
+from vehicle_stack.stack.pipeline import Pipeline, PositionSource
 
 Array = npt.NDArray[np.float64]
 POSITION_SOURCES = ("estimate", "truth", "dead_reckoning")
 URBAN_ROUTE = "urban-12km"
 DEFAULT_GAMMA = 10.0
 STOP_NEAR_END_M = 50.0
-WHEEL_NAMES = ("WHEEL_SPEED_FL", "WHEEL_SPEED_FR", "WHEEL_SPEED_RL", "WHEEL_SPEED_RR")
 
 
 def urban_scenario(seed: int) -> Scenario:
     """The bundled ``urban-12km`` route on its own grade (the Omaha road), with the
     ``hilly-drive`` sensors and a prior map from a 2 m RMSE elevation source."""
-    from vehicle_stack.commands.plan import resolve_route
+    from vehicle_stack.io.plan_inputs import resolve_route
 
     rng = np.random.default_rng(seed)
     road = _omaha_road()
-    route = Route.load_csv(resolve_route(URBAN_ROUTE))
+    route = load_route(resolve_route(URBAN_ROUTE))
     return Scenario(
         URBAN_ROUTE,
         seed,
@@ -106,45 +107,6 @@ def plan_for(scenario: Scenario, gamma: float) -> Plan:
     return dp.plan_route(scenario.route, gamma, scenario.vehicle, gm).plan
 
 
-class _PositionOverride:
-    """Stands in for the pipeline's estimator; replaces the position only while the
-    controller asks (``active``), everything else goes to the real estimator."""
-
-    def __init__(self, estimator: Estimator, source: str, truth: _TruthClock, offset_m: float):
-        self._est = estimator
-        self._source = source
-        self._truth = truth
-        self._offset = offset_m
-        self.active = False
-
-    def estimate(self, t: float) -> Estimate:
-        e = self._est.estimate(t)
-        if not self.active:
-            return e
-        if self._source == "truth":
-            s, v = self._truth.at(t)
-            return replace(e, s_m=s + self._offset, v_mps=v)
-        if self._source == "dead_reckoning":
-            dr = self._est.dead_reckoning
-            if dr.t is None:
-                return e
-            return replace(e, s_m=dr.position_at(t) + self._offset, v_mps=dr.v_mps)
-        return replace(e, s_m=e.s_m + self._offset)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._est, name)
-
-
-class _OverridePipeline(Pipeline):
-    def _control(self, t: float) -> can.Message:
-        override: _PositionOverride = self.estimator  # type: ignore[assignment]
-        override.active = True
-        try:
-            return super()._control(t)
-        finally:
-            override.active = False
-
-
 @dataclass
 class _TruthClock:
     """The plant state in the stack's clock (seconds since its first frame)."""
@@ -157,6 +119,27 @@ class _TruthClock:
     def at(self, t: float) -> tuple[float, float]:
         dt = t + self.offset_s - self.t_plant
         return self.s + self.v * dt, self.v
+
+
+def controller_position(source: str, truth: _TruthClock, offset_m: float) -> PositionSource | None:
+    """The controller's position (the pipeline's ``position_source``): the estimate
+    (None: the stack's own), the truth or dead reckoning, shifted by ``offset_m``."""
+    if source == "estimate" and offset_m == 0.0:
+        return None
+
+    def position(est: Estimator, t: float) -> Estimate:
+        e = est.estimate(t)
+        if source == "truth":
+            s, v = truth.at(t)
+            return replace(e, s_m=s + offset_m, v_mps=v)
+        if source == "dead_reckoning":
+            dr = est.dead_reckoning
+            if dr.t is None:
+                return e
+            return replace(e, s_m=dr.position_at(t) + offset_m, v_mps=dr.v_mps)
+        return replace(e, s_m=e.s_m + offset_m)
+
+    return position
 
 
 @dataclass
@@ -214,8 +197,6 @@ def run_closed_loop(
     if route is None:
         raise InputError(f"scenario {scenario.name!r} has no route")
     p = scenario.vehicle
-    codec = Codec(load_profile("vehicle_stack"))
-    refs = References(route, scenario.prior_map, plan)
     s0 = float(route.s_m[0]) if s_start is None else float(s_start)
     s_stop = float(route.s_m[-1]) if s_end is None else float(s_end)
     if s0 != config.estimator.s0_m:
@@ -225,13 +206,14 @@ def run_closed_loop(
         dropout = Fault("wheel_dropout", drop_wheels[0], drop_wheels[1])
         faults = FaultInjector((*(faults.faults if faults else ()), dropout))
     inject = faults or FaultInjector(())
-    pipeline: Pipeline
-    if position == "estimate" and offset_m == 0.0:
-        pipeline = Pipeline(config, codec, scenario.prior_map, refs, publish)
-    else:
-        pipeline = _OverridePipeline(config, codec, scenario.prior_map, refs, publish)
-        override = _PositionOverride(pipeline.estimator, position, truth_clock, offset_m)
-        pipeline.estimator = override  # type: ignore[assignment]
+    pipeline = build_pipeline(
+        config,
+        StackInputs(Codec(load_profile("vehicle_stack")), scenario.prior_map, route, plan),
+        publish=publish,
+        position_source=controller_position(position, truth_clock, offset_m),
+    )
+    codec, refs = pipeline.codec, pipeline.references
+    assert refs is not None
 
     cmd_profile = codec.profile.command
     assert cmd_profile is not None
@@ -244,9 +226,9 @@ def run_closed_loop(
     rng_imu = np.random.default_rng([scenario.seed, 0xC105ED, 1])
     rng_wheel = np.random.default_rng([scenario.seed, 0xC105ED, 2])
     rng_jitter = np.random.default_rng([scenario.seed, 0xC105ED, 3])
-    imu_every = max(1, round(1.0 / (m.imu_rate_hz * PLANT_DT)))
-    wheel_every = max(1, round(1.0 / (m.wheel_rate_hz * PLANT_DT)))
-    ref_every = max(1, round(1.0 / (m.ref_rate_hz * PLANT_DT)))
+    imu_every = steps_per_sample(m.imu_rate_hz)
+    wheel_every = steps_per_sample(m.wheel_rate_hz)
+    ref_every = steps_per_sample(m.ref_rate_hz)
     jitter = m.timestamp_jitter_s
     start = scenario.start_time
 
@@ -289,26 +271,25 @@ def run_closed_loop(
         kk = k + 1
         if kk % imu_every == 0:
             a_s = accelerometer(m, np.array([t_end]), np.array([a]), np.array([g]), rng_imu)
-            ts_f = stamp(t_end, 0.001)
-            vals = {"ACCEL_LONG": inject.accel(t_end, float(a_s[0])), "ACCEL_VERT": 9.81}
-            frame = codec.frame("VS_IMU", vals, counters[0], ts_f)
-            step_frames.append((ts_f, 1, Delivery("imu", frame)))
+            ts_f = stamp(t_end, bus.IMU.latency_s)
+            vals = bus.imu_signals(inject.accel(t_end, float(a_s[0])))
+            frame = codec.frame(bus.IMU.message, vals, counters[0], ts_f)
+            step_frames.append((ts_f, bus.IMU.order, Delivery("imu", frame)))
             counters[0] += 1
         if kk % wheel_every == 0:
             w = inject.wheels(t_end, wheel_speeds(m, np.array([v]), rng_wheel)[0], u)
-            ts_f = stamp(t_end, 0.003)
-            vals = dict(zip(WHEEL_NAMES, (float(x) for x in w), strict=True))
-            frame = codec.frame("VS_WHEEL_SPEEDS", vals, counters[1], ts_f)
-            step_frames.append((ts_f, 0, Delivery("wheel", frame)))
+            ts_f = stamp(t_end, bus.WHEELS.latency_s)
+            vals = bus.wheel_signals(float(x) for x in w)
+            frame = codec.frame(bus.WHEELS.message, vals, counters[1], ts_f)
+            step_frames.append((ts_f, bus.WHEELS.order, Delivery("wheel", frame)))
             counters[1] += 1
         if kk % ref_every == 0:
-            ts_f = stamp(t_end, 0.005)
-            vals = {"REF_DISTANCE": s, "REF_SPEED": v, "REF_VALID": 1}
-            frame = codec.frame("VS_REF_POSITION", vals, counters[2], ts_f)
-            step_frames.append((ts_f, 2, Delivery("ref", frame)))
+            ts_f = stamp(t_end, bus.REFERENCE.latency_s)
+            vals = bus.reference_signals(s, v)
+            frame = codec.frame(bus.REFERENCE.message, vals, counters[2], ts_f)
+            step_frames.append((ts_f, bus.REFERENCE.order, Delivery("ref", frame)))
             counters[2] += 1
-        step_frames.sort(key=lambda f: (f[0], f[1]))
-        delivered = inject.frames(t_end, start + t_end, [d for _, _, d in step_frames])
+        delivered = inject.frames(t_end, start + t_end, bus.in_bus_order(step_frames))
         for frame in delivered:
             if t0_abs is None:
                 t0_abs = frame.timestamp
@@ -405,23 +386,23 @@ def simulate_closed_loop(
 
     scenario = closed_loop_scenario(scenario_name, seed)
     if plan_path is not None:
-        plan = Plan.load_csv(plan_path)
+        plan = load_plan(plan_path)
     else:
         plan = plan_for(scenario, DEFAULT_GAMMA if gamma is None else gamma)
     out.parent.mkdir(parents=True, exist_ok=True)
     files = write_side_files(scenario, out)
     plan_file = sidecar(out, "plan.csv")
-    plan.save_csv(plan_file)
+    save_plan(plan_file, plan)
     files["plan"] = plan_file.name
     # the stack runs on its files as written (CSV precision), so that a replay of the log
     # with them gives the same commands, bit for bit
     base = out.parent
     stack_scenario = replace(
         scenario,
-        prior_map=GradeMap.load_csv(base / files["map"]),
-        route=Route.load_csv(base / files["route"]),
+        prior_map=load_grade_map(base / files["map"]),
+        route=load_route(base / files["route"]),
     )
-    plan = Plan.load_csv(plan_file)
+    plan = load_plan(plan_file)
     run = run_closed_loop(stack_scenario, config, plan, position=position)
     n = write_log(out, run.frames)
     duration = float(run.frames[-1].timestamp - run.frames[0].timestamp) if run.frames else 0.0

@@ -23,17 +23,14 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from vehicle_stack.can.codec import Codec
-from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
-from vehicle_stack.planning.reference import References
+from vehicle_stack.stack.build import build_pipeline
 from vehicle_stack.stack.pipeline import Pipeline
 from vehicle_stack.stack.replay import resolve_inputs
 from vehicle_stack.telemetry.schemas import key_expr
 from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint, zenoh_config
 
-ROOT = Path(__file__).resolve().parents[1]
-REPLAY = ROOT / "vehicle_stack" / "data" / "replay"
+REPLAY = Path(__file__).resolve().parents[1] / "data" / "replay"
 PAPER_SIM = REPLAY / "paper-sim.log"
 HILLY = REPLAY / "hilly-drive.blf"
 DISTRIBUTIONS = (
@@ -58,8 +55,7 @@ def stack_pipeline(log: Path, config: Config) -> Pipeline:
     """The stack's pipeline for a bundled drive (its profile, map and route)."""
     inputs = resolve_inputs(log, config)
     assert inputs.route is not None
-    refs = References(inputs.route, inputs.grade_map, inputs.plan)
-    return Pipeline(config, Codec(load_profile(inputs.profile)), inputs.grade_map, refs)
+    return build_pipeline(config, inputs)
 
 
 def cpu_model() -> str:
@@ -154,7 +150,8 @@ def bare_recorder(out: Path) -> Iterator[Callable[[str], zenoh.Publisher]]:
                 key_expr("bench", topic), congestion_control=zenoh.CongestionControl.BLOCK
             )
             deadline = time.monotonic() + 30.0
-            while not pub.matching_status.matching and time.monotonic() < deadline:
+            # zenoh 1.x returns a MatchingStatus; its stub says bool
+            while not pub.matching_status.matching and time.monotonic() < deadline:  # type: ignore[attr-defined]
                 time.sleep(0.02)
             pubs[topic] = pub
         return pubs[topic]
