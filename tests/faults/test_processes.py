@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from conftest import REPLAY_DIR
 
+from tests.conftest import REPLAY_DIR
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
@@ -34,6 +34,8 @@ LIVE_STACK = Path(__file__).with_name("live_stack.py")
 TS = Config().mpc.ts_s
 NO_PEER_S = 3.0  # the stack runs alone this long before the first recorder starts
 AFTER_KILL_S = 2.0  # and on, with no recorder, after the kill
+
+pytestmark = pytest.mark.slow  # one live run with three processes for all: ~15 s
 
 
 @dataclass

@@ -1,0 +1,219 @@
+"""The acceptance of the foundation: paper-sim (simulated once per session) replayed through
+the whole stack: the replay JSON, determinism, the commands sent and dead reckoning."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import can
+import cantools.database
+import numpy as np
+import pytest
+
+from tests.conftest import DBC_PATH, PaperTruth, ReplayRun, SimulatedLog
+from vehicle_stack.can.checksums import vs_crc8
+from vehicle_stack.cli import main
+from vehicle_stack.config import Config
+from vehicle_stack.messages import CommandMode
+from vehicle_stack.planning.reference import References
+from vehicle_stack.stack.replay import commands_digest
+
+CFG = Config()
+RATE_STEP_N = CFG.safety.rate_limit_n_per_s * CFG.mpc.ts_s  # 5000 N/s * 0.2 s = 1000 N
+KEYS = {
+    "frames",
+    "frames_used",
+    "frames_rejected",
+    "duration_s",
+    "wall_s",
+    "realtime_factor",
+    "dead_reckoning",
+    "control",
+    "commands_sha256",
+}
+
+
+# ------------------------------------------------------------------------------ the JSON
+def test_replay_json_has_the_documented_keys(paper_replay: ReplayRun) -> None:
+    lines = paper_replay.stdout.splitlines()
+    assert len(lines) == 1  # exactly one JSON object on stdout
+    r = json.loads(lines[0])
+    assert r == paper_replay.result
+    assert set(r) >= KEYS
+    assert set(r["dead_reckoning"]) >= {"rmse_m", "final_error_m", "max_error_m"}
+    assert set(r["control"]) >= {
+        "commands",
+        "solve_us_p50",
+        "solve_us_p99",
+        "energy_kwh",
+        "solver_failures",
+        "modes",
+    }
+    assert isinstance(r["frames_rejected"], dict)
+    est = r["estimation"]
+    assert set(est) == {"updates", "gated", "no_fix", "inputs_refused", "theta_off_map"}
+    assert est["updates"]["position_fix"] > 0  # the matcher located the car on paper-sim
+    assert sum(est["gated"].values()) <= sum(est["updates"].values())
+    assert len(r["commands_sha256"]) == 64
+    int(r["commands_sha256"], 16)
+
+
+def test_replay_accounts_for_every_frame(paper_replay: ReplayRun, paper_log: SimulatedLog) -> None:
+    r = paper_replay.result
+    assert r["frames"] == paper_log.result["frames"]
+    assert r["frames"] == r["frames_used"] + sum(r["frames_rejected"].values())
+    assert r["frames_rejected"] == {}
+    assert r["duration_s"] == pytest.approx(paper_log.result["duration_s"], abs=1e-6)
+    assert r["wall_s"] > 0.0
+    assert r["realtime_factor"] == pytest.approx(r["duration_s"] / r["wall_s"], rel=1e-9)
+
+
+def test_replay_control_summary(paper_replay: ReplayRun) -> None:
+    r = paper_replay.result
+    c = r["control"]
+    # 5 Hz from the first wheel speed to the end of the log
+    assert abs(c["commands"] - r["duration_s"] / CFG.mpc.ts_s) <= 2
+    assert c["solver_failures"] == 0
+    assert c["modes"] == {"TRACKING": c["commands"]}
+    assert 0.0 <= c["solve_us_p50"] <= c["solve_us_p99"]
+    # 3 km of driving: positive traction work, bounded by u_max * distance
+    assert 0.05 < c["energy_kwh"] < 3000.0 * 3100.0 / 3.6e6
+
+
+def test_replay_is_deterministic(
+    paper_replay: ReplayRun, paper_log: SimulatedLog, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["replay", str(paper_log.log), "--json"]) == 0
+    out = capsys.readouterr().out
+    assert len(out.splitlines()) == 1
+    again = json.loads(out)
+    assert again["commands_sha256"] == paper_replay.result["commands_sha256"]
+    assert again["dead_reckoning"] == paper_replay.result["dead_reckoning"]
+    assert again["control"]["energy_kwh"] == paper_replay.result["control"]["energy_kwh"]
+
+
+def test_commands_sha256_is_over_the_command_frames(
+    paper_replay: ReplayRun, paper_log: SimulatedLog
+) -> None:
+    """The hash can be recomputed from the --out-log: time since the first input frame."""
+    frames = list(can.LogReader(str(paper_replay.out_log)))
+    first = next(iter(can.LogReader(str(paper_log.log))))
+    t0_us = round(first.timestamp * 1e6)
+    assert commands_digest(frames, t0_us, 0x200) == paper_replay.result["commands_sha256"]
+    assert commands_digest(frames, t0_us + 1, 0x200) != paper_replay.result["commands_sha256"]
+
+
+# ------------------------------------------------------------------------------ commands
+@pytest.fixture(scope="module")
+def sent(paper_replay: ReplayRun, db: cantools.database.can.Database) -> dict[int, list]:
+    """The stack's frames from --out-log, decoded strictly: id -> [(t, values, data)]."""
+    out: dict[int, list] = {}
+    for f in can.LogReader(str(paper_replay.out_log)):
+        values = db.decode_message(
+            f.arbitration_id, bytes(f.data), decode_choices=False, allow_truncated=False
+        )
+        out.setdefault(f.arbitration_id, []).append((f.timestamp, values, bytes(f.data)))
+    return out
+
+
+def test_only_command_and_status_frames_are_sent(sent: dict[int, list]) -> None:
+    assert set(sent) == {0x200, 0x300}
+
+
+def test_command_frames(
+    sent: dict[int, list], paper_replay: ReplayRun, paper_references: References
+) -> None:
+    cmds = sent[0x200]
+    v_top = float(np.max(paper_references.route.v_max_mps))
+    assert len(cmds) == paper_replay.result["control"]["commands"]
+    limit = CFG.vehicle.u_max_n
+    prev = None
+    for i, (_t, values, data) in enumerate(cmds):
+        assert data[7] == vs_crc8(0x200, data)
+        assert values["COUNTER"] == i % 16
+        assert abs(values["FORCE_CMD"]) <= limit
+        assert values["MODE"] in {int(m) for m in CommandMode}
+        assert 0.0 <= values["V_REF"] <= v_top + 0.005
+        if prev is not None and values["MODE"] == prev["MODE"] == CommandMode.TRACKING:
+            assert abs(values["FORCE_CMD"] - prev["FORCE_CMD"]) <= RATE_STEP_N + 0.5
+        prev = values
+    forces = np.array([v["FORCE_CMD"] for _, v, _ in cmds])
+    assert forces.max() > 500.0 and forces.min() < -500.0  # it both drives and brakes
+    # 5 Hz: 0.2 s apart on average, never closer than one input period less
+    t = np.array([c[0] for c in cmds])
+    dt = np.diff(t)
+    assert dt.mean() == pytest.approx(0.2, abs=1e-3)
+    assert dt.min() > 0.18 and dt.max() < 0.22
+
+
+def test_status_frames(sent: dict[int, list], paper_log: SimulatedLog) -> None:
+    status = sent[0x300]
+    t = np.array([s[0] for s in status])
+    assert np.diff(t).mean() == pytest.approx(1.0, abs=0.01)
+    s_est = [v["S_EST"] for _, v, _ in status]
+    for i, (_t, values, data) in enumerate(status):
+        assert data[7] == vs_crc8(0x300, data)
+        assert values["COUNTER"] == i % 16
+        assert values["FAULT_FLAGS"] == 0
+    assert s_est[-1] == pytest.approx(paper_log.result["distance_m"], abs=30.0)
+    assert np.all(np.diff(s_est) >= -1.0)  # the position estimate never goes far back
+
+
+# ------------------------------------------------------------------------------ estimation
+def _independent_dead_reckoning(log: Path) -> tuple[list[float], dict[str, float]]:
+    """Velocity integration of the mean wheel speed (trapezoid), extrapolated at constant
+    speed to each reference frame, against REF_DISTANCE: errors and their summary."""
+    db = cantools.database.load_file(str(DBC_PATH), strict=True)
+    t0 = None
+    s = v = t_last = None
+    errors: list[float] = []
+    for f in can.LogReader(str(log)):
+        us = round(f.timestamp * 1e6)
+        t0 = us if t0 is None else t0
+        t = (us - t0) * 1e-6
+        values = db.decode_message(f.arbitration_id, bytes(f.data), decode_choices=False)
+        if f.arbitration_id == 0x100:
+            v_m = 0.25 * sum(values[f"WHEEL_SPEED_{w}"] for w in ("FL", "FR", "RL", "RR"))
+            if t_last is None:
+                s = 0.0
+            else:
+                s += 0.5 * (v + v_m) * (t - t_last)
+            v, t_last = v_m, t
+        elif f.arbitration_id == 0x120 and t_last is not None and values["REF_VALID"]:
+            errors.append(s + v * (t - t_last) - values["REF_DISTANCE"])
+    e = np.asarray(errors)
+    return errors, {
+        "rmse_m": float(np.sqrt(np.mean(e * e))),
+        "final_error_m": float(abs(e[-1])),
+        "max_error_m": float(np.max(np.abs(e))),
+    }
+
+
+def test_dead_reckoning_errors_match_an_independent_integration(
+    paper_replay: ReplayRun, paper_log: SimulatedLog
+) -> None:
+    errors, expected = _independent_dead_reckoning(paper_log.log)
+    assert len(errors) > 2000  # 10 Hz over 233 s
+    got = paper_replay.result["dead_reckoning"]
+    for key, value in expected.items():
+        assert got[key] == pytest.approx(value, rel=1e-6, abs=1e-6), key
+
+
+def test_dead_reckoning_rmse_is_sane(paper_replay: ReplayRun, paper_truth: PaperTruth) -> None:
+    """Velocity integration drifts as a random walk of the wheel-speed noise (plus the
+    tire-radius scale error): RMSE over the drive about (sigma/2) sqrt(dt T / 2), 0.76 m
+    for paper-sim's documented 1.0 m/s per wheel (the paper's 0.83 m)."""
+    dr = paper_replay.result["dead_reckoning"]
+    assert 0.0 < dr["rmse_m"] < 3.0
+    assert dr["rmse_m"] <= dr["max_error_m"]
+    assert dr["final_error_m"] <= dr["max_error_m"]
+    assert all(math.isfinite(v) for v in dr.values())
+    sensors = paper_truth.scenario.sensors
+    duration = paper_replay.result["duration_s"]
+    walk = 0.5 * sensors.wheel_noise_std_mps * math.sqrt(duration / sensors.wheel_rate_hz / 2)
+    s = paper_truth.truth.s
+    scale = float(np.mean(sensors.tire_radius_error)) * float(np.sqrt(np.mean(s * s)))
+    expected = math.hypot(walk, scale)
+    assert 0.2 * expected < dr["rmse_m"] < 3.0 * expected
