@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from geographiclib.geodesic import Geodesic
 
 import vehicle_stack
 from vehicle_stack.cli import main
@@ -18,6 +19,7 @@ from vehicle_stack.maps.builder import (
     MAX_ABS_GRADE,
     build_map,
     build_map_report,
+    geodesic_m,
     haversine_m,
     map_from_altitude,
     map_from_track,
@@ -170,9 +172,25 @@ def test_map_validation(s: object, z: object, p: object, message: str) -> None:
 def north_line(
     n: int = 201, step_m: float = 10.0, slope: float = 0.05
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Straight track due north from 45 N 7 E, climbing ``slope`` m per horizontal m."""
+    """Straight track due north from 45 N 7 E, climbing ``slope`` m per horizontal m (the
+    points ``step_m`` apart on the WGS84 meridian)."""
     h = step_m * np.arange(n)
-    return 45.0 + h / M_PER_DEG, np.full(n, 7.0), 200.0 + slope * h
+    lat = np.array([Geodesic.WGS84.Direct(45.0, 7.0, 0.0, x)["lat2"] for x in h])
+    return lat, np.full(n, 7.0), 200.0 + slope * h
+
+
+def east_line(
+    length_m: float = 10_000.0, step_m: float = 10.0, lat_deg: float = 37.7
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A flat track due east along the parallel ``lat_deg`` (not a geodesic: a GPS track of
+    a road that keeps its latitude), ``step_m`` apart on the parallel, 100 m high."""
+    a, f = Geodesic.WGS84.a, Geodesic.WGS84.f
+    e2 = f * (2.0 - f)
+    phi = math.radians(lat_deg)
+    parallel_radius = a * math.cos(phi) / math.sqrt(1.0 - e2 * math.sin(phi) ** 2)
+    h = np.arange(0.0, length_m + step_m / 2, step_m)
+    lon = -122.0 + np.degrees(h / parallel_radius)
+    return np.full(h.size, lat_deg), lon, np.full(h.size, 100.0)
 
 
 def test_haversine_meridian_and_equator() -> None:
@@ -550,6 +568,32 @@ def test_load_track_gpx_segments_in_order(tmp_path: Path) -> None:
     assert m.length_m == pytest.approx(5.0 * math.floor(3 * 0.001 * M_PER_DEG / 5.0))
 
 
+def test_load_track_gpx_time_zones_extensions_and_bom(tmp_path: Path) -> None:
+    """gpxpy reads what the hand-written reader skipped over: a time zone, Garmin's track
+    point extension, a byte-order mark; GPX 1.0 too."""
+    path = tmp_path / "garmin.gpx"
+    path.write_bytes(
+        b"\xef\xbb\xbf"
+        b'<?xml version="1.0" encoding="UTF-8"?>\n'
+        b'<gpx version="1.1" creator="t" xmlns="http://www.topografix.com/GPX/1/1" '
+        b'xmlns:gpxtpx="http://www.garmin.com/xmlschemas/TrackPointExtension/v1">'
+        b'<trk><trkseg><trkpt lat="45.0" lon="7.0"><ele>10</ele>'
+        b"<time>2020-01-01T02:00:00+02:00</time><extensions><gpxtpx:TrackPointExtension>"
+        b"<gpxtpx:hr>120</gpxtpx:hr></gpxtpx:TrackPointExtension></extensions></trkpt>"
+        b'<trkpt lat="45.01" lon="7.0"><ele>11</ele><time>2020-01-01T00:00:10Z</time></trkpt>'
+        b"</trkseg></trk></gpx>\n"
+    )
+    lat, _, alt = load_track(path)
+    np.testing.assert_array_equal(lat, [45.0, 45.01])
+    np.testing.assert_array_equal(alt, [10.0, 11.0])
+    v10 = tmp_path / "v10.gpx"
+    v10.write_text(
+        '<gpx version="1.0" xmlns="http://www.topografix.com/GPX/1/0"><trk><trkseg>'
+        '<trkpt lat="1" lon="2"><ele>3</ele><speed>4.5</speed></trkpt></trkseg></trk></gpx>'
+    )
+    assert [a.tolist() for a in load_track(v10)] == [[1.0], [2.0], [3.0]]
+
+
 def test_load_track_gpx_routes_without_namespace(tmp_path: Path) -> None:
     path = tmp_path / "route.xml"
     path.write_text(
@@ -630,7 +674,8 @@ def test_bundled_omaha_road_regenerates_from_source() -> None:
     src = needs_shared("roads", "driveplotr", "nds_drive15.csv")
     lat, lon, alt = load_track(src)
     assert lat.size == 1818
-    m, report = map_from_track(lat, lon, alt, spacing_m=5.0, smoothing_m=200.0)
+    # built on the mean sphere (as the bundled file was: it is kept, see its README.md)
+    m, report = map_from_track(lat, lon, alt, spacing_m=5.0, smoothing_m=200.0, distance="sphere")
     # a clean track: none of the real-track repairs applies, the map is the one bundled
     assert (report.invalid_points, report.position_outliers, report.standstills) == (0, 0, 0)
     assert (report.held_altitude, report.altitude_outliers) == (False, 0)
@@ -641,6 +686,61 @@ def test_bundled_omaha_road_regenerates_from_source() -> None:
     gpx = load_track(src.with_suffix(".gpx"))
     np.testing.assert_allclose(gpx[0], lat)
     np.testing.assert_allclose(gpx[2], alt)
+
+
+def test_bundled_omaha_road_on_wgs84_is_longer_by_the_sphere_error() -> None:
+    """The default (WGS84) build of the bundled road: 20 m (0.13 %) longer than the bundled
+    file, which was built on the mean sphere and is kept as it is (its README.md)."""
+    src = needs_shared("roads", "driveplotr", "nds_drive15.csv")
+    lat, lon, alt = load_track(src)
+    wgs84 = map_from_track(lat, lon, alt, spacing_m=5.0, smoothing_m=200.0)[0]
+    bundled = load_grade_map(ROADS / "omaha_nds15.csv")
+    assert (bundled.length_m, wgs84.length_m) == (15850.0, 15870.0)
+    horizontal = np.sum(geodesic_m(lat[:-1], lon[:-1], lat[1:], lon[1:]))
+    sphere = np.sum(haversine_m(lat[:-1], lon[:-1], lat[1:], lon[1:]))
+    assert 100.0 * (sphere / horizontal - 1.0) == pytest.approx(-0.131, abs=0.001)
+
+
+SHARED_TRACKS = [
+    ("roads", "driveplotr", "nds_drive15.csv"),
+    ("gpx", "cerknicko-jezero.gpx"),
+    ("gpx", "korita-zbevnica.gpx"),
+    ("gpx", "track_with_speed.gpx"),
+]
+
+
+@pytest.mark.parametrize("parts", SHARED_TRACKS, ids=lambda p: p[-1])
+def test_horizontal_distance_is_geographiclibs_on_real_tracks(parts: tuple[str, ...]) -> None:
+    lat, lon, _ = load_track(needs_shared(*parts))
+    d = geodesic_m(lat[:-1], lon[:-1], lat[1:], lon[1:])
+    oracle = [
+        Geodesic.WGS84.Inverse(lat[i], lon[i], lat[i + 1], lon[i + 1])["s12"]
+        for i in range(lat.size - 1)
+    ]
+    np.testing.assert_allclose(d, oracle, rtol=0.0, atol=1e-3)
+    assert abs(np.sum(d) - np.sum(oracle)) < 1e-3
+
+
+def test_flat_east_west_track_builds_its_geodesic_length() -> None:
+    """10 km due east at 37.7 N: the map is within 0.02 % of the WGS84 distance (the mean
+    sphere's was 0.244 % short); the sphere is still there on request."""
+    lat, lon, alt = east_line()
+    # the track follows the parallel: its length is the sum of its 10 m geodesic steps
+    geodesic = float(np.sum(geodesic_m(lat[:-1], lon[:-1], lat[1:], lon[1:])))
+    assert geodesic == pytest.approx(10_000.0, abs=1e-3)
+    m = map_from_track(lat, lon, alt, spacing_m=1.0, smoothing_m=0.0)[0]
+    assert abs(m.length_m / geodesic - 1.0) < 2e-4
+    sphere = map_from_track(lat, lon, alt, spacing_m=1.0, smoothing_m=0.0, distance="sphere")[0]
+    assert 100.0 * (sphere.length_m / geodesic - 1.0) == pytest.approx(-0.244, abs=0.01)
+    with pytest.raises(InputError, match="distance must be one of wgs84, sphere, got 'flat'"):
+        map_from_track(lat, lon, alt, distance="flat")
+
+
+def test_geodesic_meridian_degree_and_shapes() -> None:
+    # the meridian degree at 45 N on WGS84 (111.132 km; the sphere's 111.195 km)
+    assert geodesic_m(44.5, 7.0, 45.5, 7.0) == pytest.approx(111132.0, abs=1.0)
+    np.testing.assert_array_equal(geodesic_m([1.0, 2.0], 3.0, [1.0, 2.0], 3.0), [0.0, 0.0])
+    assert geodesic_m([[0.0]], [0.0], [0.0], [1.0]).shape == (1, 1)
 
 
 def test_real_gpx_multi_track() -> None:

@@ -25,8 +25,12 @@ from vehicle_stack.io.map_files import load_grade_map
 from vehicle_stack.maps.grade_map import FloatArray, GradeMap
 from vehicle_stack.maps.tracks import is_gpx, load_track
 
-#: WGS84 mean Earth radius (m), used by the haversine distance.
+#: WGS84 mean Earth radius (m), used by the haversine distance (the tolerances of the
+#: track repairs; the along-track distance is on the ellipsoid, :func:`geodesic_m`).
 EARTH_RADIUS_M = 6371008.8
+#: The horizontal distance of a track: ``"wgs84"`` (the ellipsoid's geodesic, the default) or
+#: ``"sphere"`` (the haversine on the mean sphere, how the bundled maps were built).
+DISTANCES = ("wgs84", "sphere")
 #: Grades are clipped to this magnitude by :func:`map_from_altitude` (30 % is steeper than
 #: any public road a car is driven on; larger values are GPS altitude artefacts).
 MAX_ABS_GRADE = 0.3
@@ -119,6 +123,7 @@ def map_from_track(
     smoothing_m: float = 50.0,
     standstill_m: float = STANDSTILL_RADIUS_M,
     held_altitude: bool | None = None,
+    distance: str = "wgs84",
 ) -> tuple[GradeMap, TrackReport]:
     """Build a map from a GPS track (WGS84 latitude/longitude in degrees, altitude in m) and
     report what was dropped or rejected (:class:`TrackReport`).
@@ -145,8 +150,12 @@ def map_from_track(
        of all its points: the drift is neither put on the few metres of jitter nor weighted
        by the time spent standing.  Within the tolerance, points are left as they are.
        ``standstill_m=0`` still merges one fix's disagreeing repeats.
-    5. The horizontal distance ``h`` is the cumulated haversine distance (mean Earth radius
-       6371008.8 m) between consecutive remaining points.
+    5. The horizontal distance ``h`` is the cumulated geodesic distance on the WGS84
+       ellipsoid (:func:`geodesic_m`) between consecutive remaining points.  The mean sphere
+       (``distance="sphere"``, radius 6371008.8 m) is 0.2 % off, changing with the heading
+       (+0.18 % north-south, -0.24 % east-west at 37.7 deg N): a tire's scale error; it is
+       kept only to rebuild the bundled maps, which were built with it.  (The tolerances of
+       steps 2-4, fractions of metres to metres, stay on the sphere.)
     6. Altitude readings: the altitude of each remaining point; or, with a *held* altitude,
        each run of points repeating one value is one reading, located where the value
        appears.  A receiver that holds its altitude between rare fixes (or quantizes it to
@@ -190,6 +199,8 @@ def map_from_track(
         )
     if not (math.isfinite(standstill_m) and standstill_m >= 0.0):
         raise InputError(f"standstill_m must be a number >= 0, got {standstill_m!r}")
+    if distance not in DISTANCES:
+        raise InputError(f"distance must be one of {', '.join(DISTANCES)}, got {distance!r}")
     n_points = len(lat)
     with np.errstate(invalid="ignore"):
         ok = (
@@ -222,7 +233,8 @@ def map_from_track(
     used = ~place.merged[place.of_point] | (np.diff(place.of_point, prepend=-1) > 0)
     used_of = (np.cumsum(used) - 1)[point]  # per point: its used point
     lat_u, lon_u = lat_k[used], lon_k[used]
-    dh = haversine_m(lat_u[:-1], lon_u[:-1], lat_u[1:], lon_u[1:])
+    along = geodesic_m if distance == "wgs84" else haversine_m
+    dh = along(lat_u[:-1], lon_u[:-1], lat_u[1:], lon_u[1:])
     h = np.concatenate(([0.0], np.cumsum(dh)))
     # readings: runs of points, one per used point, or with a held altitude one per value
     new_run = np.diff(value if held else used_of, prepend=np.nan) != 0
@@ -268,6 +280,7 @@ def build_map_report(
     smoothing_m: float = 50.0,
     standstill_m: float = STANDSTILL_RADIUS_M,
     held_altitude: bool | None = None,
+    distance: str = "wgs84",
 ) -> tuple[GradeMap, TrackReport]:
     """Build a grade map from a file, with what was dropped or rejected.
 
@@ -304,6 +317,7 @@ def build_map_report(
             smoothing_m=smoothing_m,
             standstill_m=standstill_m,
             held_altitude=held_altitude,
+            distance=distance,
         )
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
@@ -319,6 +333,41 @@ def haversine_m(
     return _haversine_rad(
         np.radians(lat1_deg), np.radians(lon1_deg), np.radians(lat2_deg), np.radians(lon2_deg)
     )
+
+
+def geodesic_m(
+    lat1_deg: npt.ArrayLike,
+    lon1_deg: npt.ArrayLike,
+    lat2_deg: npt.ArrayLike,
+    lon2_deg: npt.ArrayLike,
+) -> FloatArray:
+    """Geodesic distance (m) on the WGS84 ellipsoid, element-wise (geographiclib's
+    ``Geodesic.WGS84.Inverse``, accurate to nanometres).
+
+    A plain loop: about 50 us a pair (0.1 s for the 1818 points of the bundled Omaha drive),
+    once per map build.  pyproj's vectorized ``Geod.inv`` is 100 times faster on the same
+    algorithm, but brings PROJ, a compiled library with its data, for a step that is not the
+    build's slowest.
+    """
+    from geographiclib.geodesic import Geodesic
+
+    a1, o1, a2, o2 = np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (lat1_deg, lon1_deg, lat2_deg, lon2_deg))
+    )
+    inverse = Geodesic.WGS84.Inverse
+    mask = Geodesic.DISTANCE
+    flat = [
+        inverse(p, q, r, t, mask)["s12"]
+        for p, q, r, t in zip(
+            a1.ravel().tolist(),
+            o1.ravel().tolist(),
+            a2.ravel().tolist(),
+            o2.ravel().tolist(),
+            strict=True,
+        )
+    ]
+    d: FloatArray = np.asarray(flat, dtype=float).reshape(a1.shape)
+    return d
 
 
 # ---------------------------------------------------------------------- helpers

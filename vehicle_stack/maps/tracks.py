@@ -3,6 +3,7 @@ input (:mod:`vehicle_stack.maps.builder`)."""
 
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -19,7 +20,8 @@ _ALT_NAMES = ("ele", "alt", "altitude", "ele_m", "elevation", "altitude_m", "alt
 def load_track(path: PathLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Read latitude, longitude (degrees) and altitude (m) of a GPX or CSV track.
 
-    GPX (1.0 or 1.1, any namespace): all ``trkpt`` of all ``trk``/``trkseg`` in file order;
+    GPX (1.0 or 1.1, read by gpxpy: time zones and extensions are understood, and not
+    used): all ``trkpt`` of all ``trk``/``trkseg`` in file order;
     when the file has no track point, the ``rtept`` of its routes (a file with both is taken to
     hold a recorded track plus a planned route of the same trip, so only the track is used).
     Waypoints are ignored.  A point without ``<ele>`` gets NaN altitude
@@ -62,13 +64,11 @@ def is_gpx(path: Path) -> bool:
     return head.startswith(b"<")
 
 
-def _local(tag: str) -> str:
-    return tag.rsplit("}", 1)[-1]
-
-
-def _load_gpx(path: Path) -> tuple[FloatArray, FloatArray, FloatArray]:
+def _root_tag(path: Path) -> str:
+    """The root element's local name, read up to its start tag (gpxpy does not check it)."""
     try:
-        root = ET.parse(path).getroot()
+        for _event, el in ET.iterparse(path, events=("start",)):
+            return el.tag.rsplit("}", 1)[-1]
     except FileNotFoundError:
         raise InputError(f"{path}: file not found") from None
     except ET.ParseError as exc:
@@ -76,33 +76,42 @@ def _load_gpx(path: Path) -> tuple[FloatArray, FloatArray, FloatArray]:
         raise InputError(f"{path}:{line}: not a valid GPX/XML file ({exc})") from None
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if _local(root.tag) != "gpx":
-        raise InputError(f"{path}: not a GPX file (root element <{_local(root.tag)}>)")
-    points = [el for el in root.iter() if _local(el.tag) == "trkpt"]
-    kind = "trkpt"
+    raise InputError(f"{path}: not a GPX file (no root element)")
+
+
+def _load_gpx(path: Path) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """gpxpy reads the file (GPX 1.0 and 1.1, time zones, extensions); its errors become
+    one line naming the file."""
+    import gpxpy
+    import gpxpy.gpx
+
+    root = _root_tag(path)
+    if root != "gpx":
+        raise InputError(f"{path}: not a GPX file (root element <{root}>)")
+    try:
+        gpx = gpxpy.parse(path.read_bytes())
+    except gpxpy.gpx.GPXXMLSyntaxException as exc:
+        found = re.search(r"line (\d+)", str(exc))
+        line = f":{found.group(1)}" if found else ""
+        raise InputError(f"{path}{line}: not a valid GPX/XML file ({exc})") from None
+    except gpxpy.gpx.GPXException as exc:
+        raise InputError(f"{path}: {_gpx_problem(str(exc))} ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a UTF-8 GPX file ({exc.reason})") from None
+    points: list[gpxpy.gpx.GPXTrackPoint | gpxpy.gpx.GPXRoutePoint]
+    points = [p for t in gpx.tracks for seg in t.segments for p in seg.points]
     if not points:
-        points = [el for el in root.iter() if _local(el.tag) == "rtept"]
-        kind = "rtept"
-    lat = np.empty(len(points))
-    lon = np.empty(len(points))
-    alt = np.full(len(points), np.nan)
-    for i, pt in enumerate(points):
-        try:
-            lat[i] = float(pt.attrib["lat"])
-            lon[i] = float(pt.attrib["lon"])
-        except (KeyError, ValueError):
-            raise InputError(
-                f"{path}: {kind} #{i + 1} has a missing or bad lat/lon attribute ({pt.attrib!r})"
-            ) from None
-        for child in pt:
-            if _local(child.tag) == "ele":
-                text = (child.text or "").strip()
-                if text:
-                    try:
-                        alt[i] = float(text)
-                    except ValueError:
-                        raise InputError(
-                            f"{path}: {kind} #{i + 1} has a bad <ele> value {text!r}"
-                        ) from None
-                break
+        points = [p for r in gpx.routes for p in r.points]
+    lat = np.array([p.latitude for p in points], dtype=float)
+    lon = np.array([p.longitude for p in points], dtype=float)
+    alt = np.array([np.nan if p.elevation is None else p.elevation for p in points], dtype=float)
     return lat, lon, alt
+
+
+def _gpx_problem(message: str) -> str:
+    """What gpxpy's error is about, in the reader's words (gpxpy does not say which point)."""
+    if "<ele>" in message:
+        return "a point has a bad <ele> value"
+    if "itude" in message or "<None>" in message:
+        return "a trkpt or rtept has a missing or bad lat/lon attribute"
+    return "not a valid GPX file"

@@ -28,7 +28,11 @@ def main(argv: list[str]) -> int:
 
     shared = Path(argv[1]) if len(argv) > 1 else repo.parent / "shared" / "data"
     lat, lon, alt = load_track(shared / "roads" / "driveplotr" / "nds_drive15.csv")
-    road, _ = map_from_track(lat, lon, alt, spacing_m=SPACING_M, smoothing_m=SMOOTHING_M)
+    # the mean sphere, as the bundled file was built (the WGS84 default makes it 21 m, 0.13 %,
+    # longer; regenerating it would change the hilly drive's map: README.md in this folder)
+    road, _ = map_from_track(
+        lat, lon, alt, spacing_m=SPACING_M, smoothing_m=SMOOTHING_M, distance="sphere"
+    )
     out = HERE / "omaha_nds15.csv"
     save_grade_map(out, road)
     print(f"{out}: {len(road.s_m)} samples, {road.length_m:.0f} m")
