@@ -3,6 +3,7 @@ output, bad input as exit 2 with one line, and a ``--help`` that loads no heavy 
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -121,3 +122,131 @@ def test_module_and_entry_point_run_the_cli() -> None:
     assert proc.returncode == 0 and proc.stdout.startswith("usage: vehicle-stack ")
     scripts = metadata.entry_points(group="console_scripts")
     assert scripts["vehicle-stack"].value == "vehicle_stack.cli:main"
+
+
+# ---------------------------------------------------------------------- issue 17, point 7
+def test_version_is_the_package_metadata(capsys: pytest.CaptureFixture[str]) -> None:
+    import vehicle_stack as pkg
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out == f"vehicle-stack {pkg.__version__}\n"
+    assert pkg.__version__ == metadata.version("vehicle-stack")
+
+
+def test_help_texts_are_there_and_plain(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    top = capsys.readouterr().out
+    assert "``" not in top and ":mod:" not in top
+    with pytest.raises(SystemExit):
+        main(["replay", "--help"])
+    replay = capsys.readouterr().out
+    assert "MessageSync" not in replay
+    assert "LOG  " in replay and "the CAN log" in replay
+    assert "--json  " in replay.replace("\n", " ") or "print exactly one JSON" in replay
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    simulate = " ".join(capsys.readouterr().out.split())
+    assert "--scenario SCENARIO paper-sim" in simulate
+    assert "--seed SEED seed of the sensor noise" in simulate
+
+
+def test_every_option_has_help() -> None:
+    from vehicle_stack.cli import build_parser
+
+    def walk(parser: argparse.ArgumentParser) -> list[str]:
+        missing = []
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    missing += walk(sub)
+            elif action.help is None:
+                missing.append(f"{parser.prog} {action.dest}")
+        return missing
+
+    assert walk(build_parser()) == []
+
+
+def test_unknown_command_is_one_line_with_the_commands() -> None:
+    proc = vehicle_stack("nope")
+    assert proc.returncode == 2
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("vehicle-stack: unknown command 'nope' (commands: demo, simulate")
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ("plan --route r --out p --gamma -1", "--gamma must be >= 0, got -1"),
+        ("plan --route r --out p --gamma 1 --ds 0", "--ds must be > 0, got 0"),
+        ("plan --route r --out p --gamma 1 --dv -0.1", "--dv must be > 0, got -0.1"),
+        ("plan --route r --out p --gamma 1 --inputs 2.5", "--inputs must be an integer, got '2.5'"),
+        ("simulate --scenario flat --out x.log --seed -3", "--seed must be >= 0, got -3"),
+        ("experiment paper-planner --runs 0", "--runs must be > 0, got 0"),
+        ("map build t.gpx --out m.csv --spacing 0", "--spacing must be > 0, got 0"),
+        ("map build t.gpx --out m.csv --smoothing -5", "--smoothing must be >= 0, got -5"),
+        ("plan --route r --out p --gamma nan", "--gamma must be >= 0, got nan"),
+    ],
+)
+def test_numeric_option_errors_name_the_option(
+    line: str, message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(line.split())
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and message in err[0], err
+
+
+def test_simulate_mf4_fails_before_simulating(tmp_path: Path) -> None:
+    import importlib.util
+
+    if importlib.util.find_spec("asammdf") is not None:
+        pytest.skip("asammdf is installed: .mf4 can be written")
+    out = tmp_path / "x.mf4"
+    proc = vehicle_stack("simulate", "--scenario", "paper-sim", "--out", str(out))
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == (
+        f"vehicle-stack: {out}: format needs an optional dependency: asammdf (pip install asammdf)"
+    )
+    assert not tmp_path.joinpath("x.manifest.json").exists()
+
+
+def test_experiment_exit_code_is_1_when_a_check_fails(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    import vehicle_stack.experiments as experiments
+
+    def fake(name: str, out: Path, runs: int | None) -> dict[str, object]:
+        return {"rows": [], "acceptance": {"saves energy": True, "within 5 %": ok}}
+
+    for ok, code in ((True, 0), (False, 1)):
+        monkeypatch.setattr(experiments, "run_experiment", fake)
+        assert main(["experiment", "paper-planner", "--out", str(tmp_path), "--json"]) == code
+        out, err = capsys.readouterr()
+        assert json.loads(out)["acceptance"]["within 5 %"] is ok
+        assert ("acceptance failed: within 5 %" in err) is (not ok)
+
+
+def test_rejection_reasons_in_the_docs_are_the_codes() -> None:
+    import re
+
+    from vehicle_stack.stack.clock import Verdict
+
+    root = Path(__file__).resolve().parents[1]
+    code = "".join(
+        (root / "vehicle_stack" / f).read_text() for f in ("can/codec.py", "can/rx_checks.py")
+    )
+    reasons = {
+        word
+        for line in code.splitlines()
+        if "Rejected(" in line and "class Rejected" not in line
+        for word in re.findall(r'"(\w+)"', line)
+    }
+    reasons |= {v.value for v in Verdict if v is not Verdict.ON_CLOCK}
+    docs = (root / "docs" / "cli.md").read_text().split("## Rejection reasons")[1]
+    documented = set(re.findall(r"^\| `(\w+)` \|", docs.split("\n## ")[0], re.M))
+    assert documented == reasons

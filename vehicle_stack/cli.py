@@ -1,8 +1,8 @@
 """The ``vehicle-stack`` command (also ``python -m vehicle_stack``).
 
 Every command that computes something takes ``--json`` and then prints exactly one JSON
-object on stdout; logs go to stderr. Exit code 0 on success, 2 on bad input with a
-one-line reason on stderr.
+object on stdout; logs go to stderr. Exit code 0 on success, 1 when an experiment's
+acceptance check fails, 2 on bad input or a usage error with a one-line reason on stderr.
 """
 
 from __future__ import annotations
@@ -11,11 +11,19 @@ import argparse
 import importlib
 import json
 import logging
+import re
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
+from vehicle_stack import __version__
 from vehicle_stack.errors import InputError
+
+DESCRIPTION = (
+    "vehicle-stack: grade-map localization and energy-optimal control on a CAN bus. "
+    "Every command takes --help; with --json a command prints one JSON object on stdout. "
+    "Exit codes: 0 ok, 1 an experiment's acceptance check failed, 2 bad input."
+)
 
 # vehicle_stack.commands.<module>, each with add_parser(subparsers) and run(args), in the
 # order of --help
@@ -34,8 +42,28 @@ COMMANDS = (
 )
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2) that name the option: ``vehicle-stack plan:
+    --gamma must be >= 0, got -1``; an unknown command is named with the list of commands."""
+
+    def error(self, message: str) -> NoReturn:
+        choice = re.match(
+            r"argument command: invalid choice: '?([^' ]*)'? \(choose from (.*)\)", message
+        )
+        if choice:
+            names = choice.group(2).replace("'", "")
+            message = f"unknown command {choice.group(1)!r} (commands: {names})"
+        else:
+            option = re.match(r"argument ([^:]+): (must .*)", message)
+            if option:
+                name = option.group(1).split("/")[-1]
+                message = f"{name} {option.group(2)}"
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="vehicle-stack", description=__doc__.splitlines()[0])
+    parser = Parser(prog="vehicle-stack", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"vehicle-stack {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMANDS:
@@ -69,7 +97,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     if result is not None:
         _print_result(result, getattr(args, "json", False))
-    return 0
+    code: int = getattr(args, "exit_code", 0)  # experiment: 1 when a check failed
+    return code
 
 
 if __name__ == "__main__":

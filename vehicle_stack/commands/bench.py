@@ -15,6 +15,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._options import add_json
 from vehicle_stack.errors import InputError
 
 if TYPE_CHECKING:
@@ -26,7 +27,7 @@ def add_parser(subparsers: Subparsers) -> None:
     p.add_argument("--quick", action="store_true", help="short variant (fewer repeats)")
     p.add_argument("--only", help="comma-separated figures (default: all)")
     p.add_argument("--out", help="results JSON to write (default: bench/results.json)")
-    p.add_argument("--json", action="store_true")
+    add_json(p)
     p.set_defaults(func=run)
 
 

@@ -14,6 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._options import add_json, nonneg_float, positive_float
 from vehicle_stack.errors import InputError
 
 if TYPE_CHECKING:
@@ -27,11 +28,13 @@ def add_parser(subparsers: Subparsers) -> None:
     )
     p.add_argument("log", help="a drive with the reference unit (the calibration GPS)")
     p.add_argument("--map", help="grade map CSV (default: the log's manifest)")
-    p.add_argument("--from", dest="t_from", type=float, default=0.0, help="stretch start, s")
-    p.add_argument("--to", dest="t_to", type=float, default=float("inf"), help="stretch end, s")
+    p.add_argument("--from", dest="t_from", type=nonneg_float, default=0.0, help="stretch start, s")
+    p.add_argument(
+        "--to", dest="t_to", type=positive_float, default=float("inf"), help="stretch end, s"
+    )
     p.add_argument("--no-offset", action="store_true", help="the paper's form b t (no b0)")
     p.add_argument("--config", help="stack config TOML (low-pass, profile)")
-    p.add_argument("--json", action="store_true")
+    add_json(p)
     p.set_defaults(func=run)
 
 

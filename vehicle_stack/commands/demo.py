@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._options import add_json
 from vehicle_stack.commands.replay import add_replay_options, replay_json
 
 if TYPE_CHECKING:
@@ -25,7 +26,7 @@ def add_parser(subparsers: Subparsers) -> None:
     p.add_argument("--log", help="another drive instead of the bundled one")
     add_replay_options(p)
     p.add_argument("--no-record", action="store_true", help="no Zenoh recorder, MCAP, report")
-    p.add_argument("--json", action="store_true")
+    add_json(p)
     p.set_defaults(func=run)
 
 
@@ -104,7 +105,7 @@ def _print_demo_table(r: dict[str, Any]) -> None:
             f"{r['frames']} ({r['frames_used']} / {sum(r['frames_rejected'].values())})",
         ),
         ("drive duration", f"{r['duration_s']:.1f} s"),
-        (f"{r['estimator']} RMSE / final", _errors(ekf)),
+        (f"map-aided estimator ({r['estimator']}) RMSE / final", _errors(ekf)),
         ("dead reckoning RMSE / final", _errors(dr)),
         ("commands", f"{c['commands']}  modes {c['modes']}"),
         ("MPC solve p50 / p99", f"{c['solve_us_p50']:.0f} us / {c['solve_us_p99']:.0f} us"),

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._options import add_json, positive_int
 from vehicle_stack.experiments import DEFAULT_OUT, EXPERIMENTS
 
 if TYPE_CHECKING:
@@ -16,8 +18,8 @@ def add_parser(subparsers: Subparsers) -> None:
     p = subparsers.add_parser("experiment", help="reproduce one of the paper's results")
     p.add_argument("name", choices=sorted(EXPERIMENTS), help="the experiment")
     p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output dir (default {DEFAULT_OUT})")
-    p.add_argument("--runs", type=int, help="repeats, for experiments that have them")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--runs", type=positive_int, help="repeats, for experiments that have them")
+    add_json(p)
     p.set_defaults(func=run)
 
 
@@ -25,6 +27,13 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     from vehicle_stack.experiments import render_experiment, run_experiment
 
     result = run_experiment(args.name, Path(args.out), args.runs)
+    failed = [key for key, ok in result.get("acceptance", {}).items() if not ok]
+    if failed:  # the result is printed all the same; the exit code says it failed
+        args.exit_code = 1
+        print(
+            f"vehicle-stack: experiment {args.name}: acceptance failed: {', '.join(failed)}",
+            file=sys.stderr,
+        )
     if args.json:
         return result
     print(render_experiment(args.name, result))

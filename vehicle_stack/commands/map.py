@@ -7,6 +7,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._options import add_json, nonneg_float, positive_float
+
 if TYPE_CHECKING:
     from vehicle_stack.commands import Subparsers
 
@@ -15,13 +17,15 @@ def add_parser(subparsers: Subparsers) -> None:
     p = subparsers.add_parser("map", help="grade maps")
     msub = p.add_subparsers(dest="map_command", required=True)
     pb = msub.add_parser("build", help="grade map from a GPX or CSV elevation track")
-    pb.add_argument("track")
-    pb.add_argument("--out", required=True)
-    pb.add_argument("--spacing", type=float, default=5.0, help="grid spacing, m")
-    pb.add_argument("--smoothing", type=float, default=50.0, help="altitude smoothing window, m")
+    pb.add_argument("track", metavar="TRACK", help="GPX, or CSV with latitude, longitude, altitude")
+    pb.add_argument("--out", required=True, metavar="MAP.csv", help="grade map CSV to write")
+    pb.add_argument("--spacing", type=positive_float, default=5.0, help="grid spacing, m")
+    pb.add_argument(
+        "--smoothing", type=nonneg_float, default=50.0, help="altitude smoothing window, m"
+    )
     pb.add_argument(
         "--standstill",
-        type=float,
+        type=nonneg_float,
         default=5.0,
         help="radius of a standing car's position cloud whose drifting altitudes merge, m",
     )
@@ -31,7 +35,7 @@ def add_parser(subparsers: Subparsers) -> None:
         default="auto",
         help="altitude read only where it changes (a receiver holding it); auto: detected",
     )
-    pb.add_argument("--json", action="store_true")
+    add_json(pb)
     pb.set_defaults(func=run)
 
 

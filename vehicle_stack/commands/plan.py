@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._options import add_json, nonneg_float, positive_float, positive_int
 from vehicle_stack.errors import InputError
 
 if TYPE_CHECKING:
@@ -24,12 +25,14 @@ def add_parser(subparsers: Subparsers) -> None:
     p = subparsers.add_parser("plan", help="energy-optimal v_ref(s) by dynamic programming")
     p.add_argument("--route", required=True, help="route CSV, or a bundled route name")
     p.add_argument("--map", help="grade map CSV (default: the route's grade column)")
-    p.add_argument("--gamma", type=float, required=True, help="weight of (v - v_max)^2")
+    p.add_argument("--gamma", type=nonneg_float, required=True, help="weight of (v - v_max)^2")
     p.add_argument("--out", required=True, help="plan CSV to write")
-    p.add_argument("--ds", type=float, default=10.0, help="stage length, m (default 10)")
-    p.add_argument("--dv", type=float, default=0.1, help="speed grid step, m/s (default 0.1)")
-    p.add_argument("--inputs", type=int, default=61, help="input grid size (default 61)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--ds", type=positive_float, default=10.0, help="stage length, m (default 10)")
+    p.add_argument(
+        "--dv", type=positive_float, default=0.1, help="speed grid step, m/s (default 0.1)"
+    )
+    p.add_argument("--inputs", type=positive_int, default=61, help="input grid size (default 61)")
+    add_json(p)
     p.set_defaults(func=run)
 
 

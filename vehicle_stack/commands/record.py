@@ -7,19 +7,27 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._options import positive_float
+
 if TYPE_CHECKING:
     from vehicle_stack.commands import Subparsers
 
 
 def add_parser(subparsers: Subparsers) -> None:
     p = subparsers.add_parser("record", help="Zenoh to MCAP until SIGINT/SIGTERM")
-    p.add_argument("--out", required=True, metavar="F.mcap")
+    p.add_argument("--out", required=True, metavar="F.mcap", help="the MCAP file to write")
     p.add_argument("--connect", action="append", metavar="EP", help="endpoint (repeatable)")
     p.add_argument("--listen", action="append", metavar="EP", help="endpoint (repeatable)")
     p.add_argument("--key", help="key expression (default: config, vehicle/**)")
-    p.add_argument("--flush-s", type=float, help="flush period, s (default 0.5, at most 1)")
-    p.add_argument("--rotate-mb", type=float, help="start NAME.001.mcap, ... past this size")
-    p.add_argument("--rotate-s", type=float, help="start a new file after this many seconds")
+    p.add_argument(
+        "--flush-s", type=positive_float, help="flush period, s (default 0.5, at most 1)"
+    )
+    p.add_argument(
+        "--rotate-mb", type=positive_float, help="start NAME.001.mcap, ... past this size"
+    )
+    p.add_argument(
+        "--rotate-s", type=positive_float, help="start a new file after this many seconds"
+    )
     p.add_argument("--config", help="stack config TOML (the telemetry section)")
     p.add_argument("--json", action="store_true", help="(the exit JSON is always printed)")
     p.set_defaults(func=run, json=True)

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vehicle_stack.commands._options import add_stack_inputs
+from vehicle_stack.commands._options import add_json, add_stack_inputs
 from vehicle_stack.errors import InputError
 
 if TYPE_CHECKING:
@@ -27,15 +27,19 @@ def add_replay_options(p: argparse.ArgumentParser) -> None:
 
 def add_parser(subparsers: Subparsers) -> None:
     p = subparsers.add_parser("replay", help="run the stack on a recorded log")
-    p.add_argument("log")
+    p.add_argument(
+        "log", metavar="LOG", help="the CAN log (.blf .asc .log .csv .trc .mf4, also .gz)"
+    )
     add_replay_options(p)
     p.add_argument("--record", metavar="F.mcap", help="publish on Zenoh to a recorder: MCAP")
     p.add_argument(
-        "--realtime", action="store_true", help="pace the frames at their log times (MessageSync)"
+        "--realtime",
+        action="store_true",
+        help="pace the frames at their log times (the stack's own clock)",
     )
     p.add_argument("--interface", help="send the stack's frames on this python-can interface")
     p.add_argument("--channel", help="... and channel (vcan0, can0, ...)")
-    p.add_argument("--json", action="store_true")
+    add_json(p)
     p.set_defaults(func=run)
 
 

@@ -6,15 +6,17 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._options import add_json
+
 if TYPE_CHECKING:
     from vehicle_stack.commands import Subparsers
 
 
 def add_parser(subparsers: Subparsers) -> None:
     p = subparsers.add_parser("report", help="plots of a run, from its MCAP")
-    p.add_argument("mcap", metavar="RUN.mcap")
-    p.add_argument("--out", required=True, metavar="PNG")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("mcap", metavar="RUN.mcap", help="a recording (record, replay --record, demo)")
+    p.add_argument("--out", required=True, metavar="PNG", help="the figure to write")
+    add_json(p)
     p.set_defaults(func=run)
 
 

@@ -32,6 +32,19 @@ def log_stem(path: Path) -> Path:
     return path.with_name(name)
 
 
+def check_writable(path: Path) -> None:
+    """Before the work: the format of ``path`` is known and its writer can be loaded
+    (``.mf4`` needs asammdf, an optional dependency of python-can)."""
+    import importlib.util
+
+    _check_suffix(path)
+    name = path.name[:-3] if path.name.endswith(".gz") else path.name
+    if name.endswith(".mf4") and importlib.util.find_spec("asammdf") is None:
+        raise InputError(
+            f"{path}: format needs an optional dependency: asammdf (pip install asammdf)"
+        )
+
+
 def _check_suffix(path: Path) -> None:
     name = path.name[:-3] if path.name.endswith(".gz") else path.name
     if not name.endswith(LOG_SUFFIXES):
