@@ -55,3 +55,26 @@ def test_bad_cell_names_its_line_in_either_wording(tmp_path: Path, wording, wher
     assert table.lines == [2, 5]
     with pytest.raises(InputError, match=f"t\\.csv{where}"):
         table.columns(("a", "b"))
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "s_m,v_max_mps,v_min_mps\n0,10,5\n# a comment\n100,8,9\n",
+            r"route\.csv: line 4: need 0 <= v_min_mps <= v_max_mps, got v_min_mps=9, "
+            r"v_max_mps=8$",
+        ),
+        (
+            "s_m,v_max_mps\n0,10\n100,-8\n",
+            r"route\.csv: line 3: .* got v_min_mps=-4, v_max_mps=-8 \(v_min_mps defaults",
+        ),
+    ],
+)
+def test_a_route_speed_error_names_the_line_and_the_values(
+    tmp_path: Path, text: str, message: str
+) -> None:
+    path = tmp_path / "route.csv"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message):
+        load_route(path)

@@ -19,6 +19,14 @@ def load_route(path: PathLike) -> Route:
     table.check_increasing(cols["s_m"], "s_m")
     v_max = cols["v_max_mps"]
     v_min = cols.get("v_min_mps", 0.5 * v_max)
+    bad = np.flatnonzero((v_max < 0.0) | (v_min < 0.0) | (v_min > v_max))
+    if bad.size:  # the line and its values, not only the rule
+        i = int(bad[0])
+        given = "" if "v_min_mps" in cols else " (v_min_mps defaults to v_max_mps / 2)"
+        raise InputError(
+            f"{table.at(i)}: need 0 <= v_min_mps <= v_max_mps, got v_min_mps={v_min[i]:g}, "
+            f"v_max_mps={v_max[i]:g}{given}"
+        )
     try:
         return Route(cols["s_m"], v_max, v_min, cols.get("grade"))
     except InputError as exc:
