@@ -11,12 +11,13 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
-from vehicle_stack.estimation.ekf import GradeMapEKF
+from vehicle_stack.estimation.ekf import FilterpyEKF, GradeMapEKF
 from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.io.logs import read_log
 from vehicle_stack.io.map_files import load_grade_map
@@ -107,3 +108,63 @@ def test_paper_ekf_agrees_with_filterpy_on_a_whole_drive() -> None:
     assert n_pred > 20000 and n_upd > 10000
     assert worst < 1e-9, worst
     assert math.isfinite(worst)
+
+
+def _run_ekf(
+    backend: str, cfg_extra: dict[str, object], frames: int
+) -> tuple[Pipeline, np.ndarray]:
+    """The first ``frames`` of the paper-sim drive through the pipeline with the EKF on
+    ``backend``: the filter's state and covariance after every frame."""
+    gm = load_grade_map(REPLAY / "paper-sim.map.csv")
+    cfg = Config(estimator=EstimatorConfig(kind="ekf", backend=backend, **cfg_extra))
+    pipeline = Pipeline(cfg, Codec(load_profile("vehicle_stack")), gm, None)
+    states = []
+    for frame in list(read_log(REPLAY / "paper-sim.log"))[:frames]:
+        pipeline.process(frame)
+        f = pipeline.estimator.filter
+        states.append(np.concatenate((f.x, f.P.ravel())))
+    return pipeline, np.array(states)
+
+
+@pytest.mark.parametrize(
+    ("extra", "frames"),
+    [
+        ({"map_matching": False}, 10**9),  # the whole drive (37299 frames)
+        ({"estimate_bias": True, "estimate_scale": True, "estimate_grade_error": True}, 8000),
+    ],
+    ids=["paper-whole-drive", "all-states-and-fixes"],
+)
+def test_filterpy_backend_is_the_same_filter(extra: dict[str, object], frames: int) -> None:
+    """``estimator.backend = "filterpy"``: filterpy's ExtendedKalmanFilter makes every
+    predict and update of the same model; on the whole drive the states and covariances
+    agree with the stack's filter to 1e-9, and so do the published counts."""
+    fast, x_fast = _run_ekf("numpy", extra, frames)
+    slow, x_slow = _run_ekf("filterpy", extra, frames)
+    assert isinstance(slow.estimator.filter, FilterpyEKF)
+    assert type(fast.estimator.filter) is GradeMapEKF
+    assert x_fast.shape == x_slow.shape and x_fast.shape[0] == min(frames, 37299)
+    np.testing.assert_allclose(x_slow, x_fast, rtol=0.0, atol=1e-9)
+    assert (slow.used, dict(slow.rejected)) == (fast.used, dict(fast.rejected))
+
+
+def test_filterpy_backend_is_a_config_choice_and_imported_lazily(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    toml = tmp_path / "c.toml"
+    toml.write_text('[estimator]\nkind = "ekf"\nbackend = "filterpy"\n')
+    code = (
+        "import sys\nfrom pathlib import Path\n"
+        "from vehicle_stack.config import load_config\n"
+        "import vehicle_stack.stack.pipeline\n"
+        "assert 'filterpy' not in sys.modules, 'filterpy imported eagerly'\n"
+        f"c = load_config(Path({str(toml)!r}))\n"
+        "print(c.estimator.backend)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "filterpy"
+    with pytest.raises(ValueError, match='needs kind = "ekf"'):
+        EstimatorConfig(kind="map_odometry", backend="filterpy")
+    with pytest.raises(ValueError, match="backend 'scipy' is not one of numpy, filterpy"):
+        EstimatorConfig(kind="ekf", backend="scipy")

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -137,8 +138,17 @@ class GradeMapEKF:
         known input."""
         if dt <= 0.0:
             return
+        self.x, F, Q = self._transition(dt, a_sensor, accel_std)
+        self.P = F @ self.P @ F.T + Q
+
+    def _transition(
+        self, dt: float, a_sensor: float, accel_std: float
+    ) -> tuple[Array, Array, Array]:
+        """Eq. 4 over dt: the predicted state, the Jacobian F and the process noise Q (the
+        model, shared by both backends)."""
         nz = self.noise
-        s, v = self.x[IDX_S], self.x[IDX_V]
+        x = self.x.copy()
+        s, v = x[IDX_S], x[IDX_V]
         p, dp = self._grade(s)
         F = np.eye(self.n)
         Q = np.zeros((self.n, self.n))
@@ -150,22 +160,22 @@ class GradeMapEKF:
             F[IDX_V, self.i_b] = -dt
             F[self.i_b, self.i_r] = dt
             Q[self.i_b, self.i_b] = nz.bias_rw_mps2_per_sqrt_s**2 * dt
-            self.x[self.i_b] += self.x[self.i_r] * dt
+            x[self.i_b] += x[self.i_r] * dt
         if self.estimate_grade_error:
             F[IDX_V, self.i_d] = -G * dt
             phi = math.exp(-abs(v) * dt / nz.grade_corr_m)
             F[self.i_d, self.i_d] = phi
             Q[self.i_d, self.i_d] = nz.grade_std**2 * (1.0 - phi * phi)
-            self.x[self.i_d] *= phi
+            x[self.i_d] *= phi
         else:
             # the map's grade error as white noise of the same power: an acceleration
             # error correlated over grade_corr_m, i.e. over tau_c = grade_corr_m / v.
             tau_c = nz.grade_corr_m / max(abs(v), 1.0)
             q_v += (G * nz.grade_std) ** 2 * 2.0 * tau_c * dt
         Q[IDX_V, IDX_V] = q_v
-        self.x[IDX_S] = s + v * dt
-        self.x[IDX_V] = v + a * dt
-        self.P = F @ self.P @ F.T + Q
+        x[IDX_S] = s + v * dt
+        x[IDX_V] = v + a * dt
+        return x, F, Q
 
     def bridge(self, dt: float, accel_std: float) -> None:
         """Across a gap in every input: constant speed, an unknown acceleration of std
@@ -310,3 +320,56 @@ class GradeMapEKF:
             float(P[0, 1] + dt * P[1, 1]),
             float(P[1, 1]),
         )
+
+
+class FilterpyEKF(GradeMapEKF):
+    """The same EKF with filterpy's ``ExtendedKalmanFilter`` doing the predict and update
+    (``estimator.backend = "filterpy"``): the slow reference to cross-check the fast filter
+    with on a user's own logs (the same estimates to 1e-9). The model (state transition,
+    F, Q, the measurement Jacobians, the gate) is :class:`GradeMapEKF`'s; filterpy
+    propagates the covariance and makes the Joseph-form update. filterpy is imported here
+    only, when this backend is chosen."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        from filterpy.kalman import ExtendedKalmanFilter
+
+        super().__init__(*args, **kwargs)
+        self.kf = ExtendedKalmanFilter(dim_x=self.n, dim_z=1)
+
+    def predict(self, dt: float, a_sensor: float, accel_std: float) -> None:
+        if dt <= 0.0:
+            return
+        x_next, F, Q = self._transition(dt, a_sensor, accel_std)
+        kf = self.kf
+        kf.x = self.x.reshape(self.n, 1).copy()
+        kf.P = self.P.copy()
+        kf.F, kf.Q = F, Q
+
+        def predict_x(u: object = 0) -> None:
+            kf.x = x_next.reshape(self.n, 1)
+
+        kf.predict_x = predict_x
+        kf.predict()
+        self.x = kf.x[:, 0].copy()
+        self.P = np.array(kf.P)
+
+    def _update(self, y: float, H: Array, r: float, force: bool = False) -> Innovation:
+        s_var = float(H @ self.P @ H) + r
+        nis = y * y / s_var
+        if nis > self.gate and not force:
+            return Innovation(y, s_var, nis, False)
+        kf = self.kf
+        kf.x = self.x.reshape(self.n, 1).copy()
+        kf.P = self.P.copy()
+        h_row = H.reshape(1, self.n)
+        zero = np.zeros((1, 1))
+        # the innovation y is given: z = y against a predicted measurement of 0
+        kf.update(
+            np.array([[y]]),
+            HJacobian=lambda _x: h_row,
+            Hx=lambda _x: zero,
+            R=np.array([[r]]),
+        )
+        self.x = kf.x[:, 0].copy()
+        self.P = np.array(kf.P)
+        return Innovation(y, s_var, nis, True)

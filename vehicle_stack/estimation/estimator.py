@@ -19,7 +19,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from vehicle_stack.estimation.dead_reckoning import DeadReckoning
-from vehicle_stack.estimation.ekf import GradeMapEKF
+from vehicle_stack.estimation.ekf import FilterpyEKF, GradeMapEKF
 from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.estimation.map_filter import Innovation, MapFilter
 from vehicle_stack.estimation.map_matching import Fix, GradeProfileMatcher
@@ -62,7 +62,8 @@ class Estimator:
         self.dead_reckoning = DeadReckoning(s_m=cfg.s0_m)
         self.filter = None
         if self.grade_map is not None and cfg.kind == "ekf":
-            self.filter = GradeMapEKF(
+            ekf = FilterpyEKF if cfg.backend == "filterpy" else GradeMapEKF
+            self.filter = ekf(
                 self.grade_map,
                 cfg.noise,
                 cfg.s0_m,

@@ -12,6 +12,7 @@ from vehicle_stack.estimation.odometry_filter import OdometryNoise
 
 ESTIMATOR_KINDS = ("ekf", "map_odometry", "dead_reckoning")
 ESTIMATOR_STARTS = ("known", "global")
+ESTIMATOR_BACKENDS = ("numpy", "filterpy")
 
 
 @dataclass(frozen=True)
@@ -19,6 +20,9 @@ class EstimatorConfig:
     # "ekf": the paper's EKF (+ the extensions below); "map_odometry": odometry corrected
     # by grade-profile matching; "dead_reckoning". The first two need a grade map.
     kind: str = "map_odometry"
+    # kind "ekf" only: "numpy" (the stack's filter) or "filterpy" (the same EKF on filterpy's
+    # ExtendedKalmanFilter: the slow reference, the same estimates to 1e-9)
+    backend: str = "numpy"
     s0_m: float = 0.0  # known position at the start (the paper's GPS-lost point)
     # "known": start at s0_m; "global": no position known, a whole-map search of the
     # measured inclination finds it (needs a map-aided kind)
@@ -56,6 +60,12 @@ class EstimatorConfig:
     def __post_init__(self) -> None:
         if self.kind not in ESTIMATOR_KINDS:
             raise ValueError(f"kind {self.kind!r} is not one of {', '.join(ESTIMATOR_KINDS)}")
+        if self.backend not in ESTIMATOR_BACKENDS:
+            raise ValueError(
+                f"backend {self.backend!r} is not one of {', '.join(ESTIMATOR_BACKENDS)}"
+            )
+        if self.backend == "filterpy" and self.kind != "ekf":
+            raise ValueError('backend = "filterpy" is the paper\'s EKF: it needs kind = "ekf"')
         if self.start not in ESTIMATOR_STARTS:
             raise ValueError(f"start {self.start!r} is not one of {', '.join(ESTIMATOR_STARTS)}")
         if self.start == "global" and self.kind == "dead_reckoning":
