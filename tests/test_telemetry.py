@@ -17,6 +17,7 @@ from typing import Any
 
 import can
 import jsonschema
+import numpy as np
 import pytest
 import zenoh
 from mcap.reader import make_reader
@@ -426,3 +427,79 @@ def test_control_loop_is_not_slower_with_the_recorder_dead_or_absent(
     assert live["recorded"] == live["published"] and live["dropped"] == 0
     killed = runs["killed"]
     assert 0 < killed["recorded"] < killed["submitted"]  # up to its last flush
+
+
+def _synthetic_topics(live: bool) -> dict[str, list[dict[str, Any]]]:
+    """A 100 s drive that stands from 40 to 60 s while v_ref is 8 m/s (the command held at
+    its limit), as the report reads it from an MCAP."""
+    t = np.arange(0.0, 100.0, 0.2)
+    v = np.where((t > 40.0) & (t < 60.0), 0.0, 8.0)
+    s = np.cumsum(v * 0.2)
+    est = [
+        {"t": a, "s_m": b, "v_mps": c, "s_dead_reckoning_m": b, "sigma_s_m": 1.0}
+        for a, b, c in zip(t, s, v, strict=True)
+    ]
+    cmd = [
+        {
+            "t": a,
+            "force_n": 3000.0 if c == 0.0 else 100.0,
+            "requested_n": 3200.0 if c == 0.0 else 100.0,
+            "v_mps": c,
+            "v_ref_mps": 8.0,
+            "force_min_n": -3000.0,
+            "force_max_n": 3000.0,
+        }
+        for a, c in zip(t, v, strict=True)
+    ]
+    ref = [
+        {"t": a, "s_m": b, "v_ref_mps": 8.0, "v_max_mps": 10.0, "grade": 0.01}
+        for a, b in zip(t, s, strict=True)
+    ]
+    bus = {"state": "ok"} if live else None
+    return {
+        "estimate": est,
+        "command": cmd,
+        "reference": ref,
+        "measurement/reference_position": [
+            {"t": a, "s_m": b, "valid": True} for a, b in zip(t, s, strict=True)
+        ],
+        "health": [{"t": 0.0, "bus": bus}, {"t": 1.0, "bus": bus}],
+    }
+
+
+@pytest.mark.parametrize("live", [False, True], ids=["replay", "live"])
+def test_report_names_the_drive_says_open_loop_and_keeps_legends_off_the_data(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, live: bool
+) -> None:
+    import matplotlib.pyplot as plt
+
+    import vehicle_stack.telemetry.report as report
+
+    monkeypatch.setattr(report, "load_topics", lambda _p: _synthetic_topics(live))
+    figures: list[Any] = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    mcap = tmp_path / "run.mcap"
+    (tmp_path / "summary.json").write_text(
+        json.dumps({"log": "/data/drives/hilly-drive.blf", "profile": "vehicle_stack"})
+    )
+    rep = make_report(mcap, tmp_path / "report.png")
+    assert rep["drive"] == "hilly-drive.blf, profile vehicle_stack"
+    assert rep["open_loop"] is (not live)
+    fig = figures[0]
+    title = fig._suptitle.get_text()
+    assert title.startswith("hilly-drive.blf, profile vehicle_stack: ")
+    assert "run.mcap" not in title
+    assert (report.OPEN_LOOP_CAPTION in title) is (not live)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    ax_err, ax_v, ax_u, _, _ = fig.axes[:5]
+    for ax in (ax_err, ax_v, ax_u):  # right of the panel: no data under it
+        legend = ax.get_legend()
+        assert legend.get_window_extent(renderer).x0 >= ax.get_window_extent(renderer).x1
+    lines = {ln.get_label(): ln for ln in ax_u.get_lines()}
+    sent, request = lines["force command (sent)"], lines["MPC request"]
+    assert request.get_zorder() > sent.get_zorder()  # the request drawn on top
+    assert request.get_linestyle() != sent.get_linestyle() and sent.get_alpha() < 1.0
+    standing = [c for c in ax_u.collections if "log stands" in str(c.get_label())]
+    assert bool(standing) is (not live)
+    plt.close("all")

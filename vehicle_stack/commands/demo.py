@@ -44,7 +44,8 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     with _progress_bar(log_path, not args.json and sys.stderr.isatty()) as progress:
         result = replay_json(args, log_path, record, progress)
     if record is not None:
-        result["report"] = make_report(record, out / "report.png")["out"]
+        drive = f"{log_path.name}, profile {result['profile']}"
+        result["report"] = make_report(record, out / "report.png", drive, open_loop=True)["out"]
     summary = out / "summary.json"
     summary.write_text(json.dumps(result, indent=2) + "\n")
     result["summary"] = str(summary)

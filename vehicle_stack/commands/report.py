@@ -16,6 +16,11 @@ def add_parser(subparsers: Subparsers) -> None:
     p = subparsers.add_parser("report", help="plots of a run, from its MCAP")
     p.add_argument("mcap", metavar="RUN.mcap", help="a recording (record, replay --record, demo)")
     p.add_argument("--out", required=True, metavar="PNG", help="the figure to write")
+    p.add_argument(
+        "--drive",
+        metavar="TEXT",
+        help="the drive, for the title (default: LOG, profile P from a summary.json beside it)",
+    )
     add_json(p)
     p.set_defaults(func=run)
 
@@ -23,4 +28,4 @@ def add_parser(subparsers: Subparsers) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from vehicle_stack.telemetry.report import make_report
 
-    return make_report(Path(args.mcap), Path(args.out))
+    return make_report(Path(args.mcap), Path(args.out), args.drive)

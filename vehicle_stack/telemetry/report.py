@@ -4,10 +4,18 @@ Five panels against time: position error of the estimate and of dead reckoning a
 the reference unit (``measurement/reference_position``, interpolated at the ``estimate``
 times) with the estimate's 2-sigma band; v against v_ref; the force command with its
 limits; the grade along the route (against s); cumulative commanded traction energy.
+
+The title names the drive (the log's file name and the profile: from the caller, else from
+the ``summary.json`` that ``demo`` writes beside the MCAP), not the MCAP. A replay is open
+loop (its health messages have no bus): a caption line says so, since the commands then
+change nothing in the speed, which is the log's (a command held at its limit while the
+vehicle stands is the controller asking, not the vehicle refusing). Legends sit right of
+the panels, outside the data.
 """
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -40,7 +48,40 @@ def _col(rows: list[dict[str, Any]], key: str) -> np.ndarray:
     return np.array([_nan(r.get(key)) for r in rows], dtype=float)
 
 
-def make_report(path: Path, out: Path) -> dict[str, Any]:
+OPEN_LOOP_CAPTION = (
+    "open loop: commands are computed, not applied; the vehicle's speed is the log's"
+)
+
+
+def drive_of(path: Path) -> str | None:
+    """``LOG, profile P`` from the ``summary.json`` beside the MCAP (``demo`` writes it),
+    or None."""
+    summary = path.with_name("summary.json")
+    try:
+        result = json.loads(summary.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(result, dict) or not isinstance(result.get("log"), str):
+        return None
+    profile = result.get("profile")
+    return f"{Path(result['log']).name}, profile {profile}" if profile else Path(result["log"]).name
+
+
+def is_open_loop(topics: dict[str, list[dict[str, Any]]]) -> bool:
+    """A replay: its health messages carry no bus (live runs have one)."""
+    health = topics.get("health", [])
+    return bool(health) and all(h.get("bus") is None for h in health)
+
+
+def _legend_outside(ax: Any) -> None:
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=9)
+
+
+def make_report(
+    path: Path, out: Path, drive: str | None = None, open_loop: bool | None = None
+) -> dict[str, Any]:
+    """The figure of the run in ``path``; ``drive`` names it in the title (default:
+    :func:`drive_of`), ``open_loop`` adds the caption (default: :func:`is_open_loop`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -54,9 +95,15 @@ def make_report(path: Path, out: Path) -> dict[str, Any]:
     if not est and not cmds:
         raise InputError(f"{path}: no estimate or command messages to plot")
 
-    fig, axes = plt.subplots(5, 1, figsize=(11, 14), constrained_layout=True)
+    drive = drive or drive_of(path) or f"drive not named (recording {path.name})"
+    open_loop = is_open_loop(topics) if open_loop is None else open_loop
+    fig, axes = plt.subplots(5, 1, figsize=(12, 14.5), constrained_layout=True)
     ax_err, ax_v, ax_u, ax_g, ax_e = axes
-    fig.suptitle(f"vehicle-stack run: {path.name}")
+    kind = "replay" if open_loop else "run"
+    title = f"{drive}: {kind}"
+    if open_loop:
+        title += f"\n{OPEN_LOOP_CAPTION}"
+    fig.suptitle(title, fontsize=12)
 
     # 1. position errors against the reference unit
     t_e = _col(est, "t")
@@ -70,7 +117,7 @@ def make_report(path: Path, out: Path) -> dict[str, Any]:
         ax_err.fill_between(t_e, -two_sigma, two_sigma, color="C0", alpha=0.2, label="±2σ")
         ax_err.plot(t_e, err, color="C0", lw=1, label="estimate − reference")
         ax_err.plot(t_e, err_dr, color="C3", lw=1, label="dead reckoning − reference")
-        ax_err.legend(loc="upper left")
+        _legend_outside(ax_err)
     else:
         ax_err.text(
             0.5, 0.5, "no reference unit in this run", ha="center", transform=ax_err.transAxes
@@ -80,27 +127,54 @@ def make_report(path: Path, out: Path) -> dict[str, Any]:
 
     # 2. speed against the reference speed
     if est:
-        ax_v.plot(t_e, _col(est, "v_mps"), lw=1, label="v (estimate)")
+        v_label = "v (estimate, from the log)" if open_loop else "v (estimate)"
+        ax_v.plot(t_e, _col(est, "v_mps"), lw=1, label=v_label)
     if refs:
         t_ref = _col(refs, "t")
         ax_v.plot(t_ref, _col(refs, "v_ref_mps"), lw=1, label="v_ref")
         ax_v.plot(t_ref, _col(refs, "v_max_mps"), lw=0.6, ls="--", color="grey", label="v_max")
     ax_v.set_ylabel("speed [m/s]")
     ax_v.set_title("Speed and reference")
-    ax_v.legend(loc="upper left")
+    _legend_outside(ax_v)
 
     # 3. force command and its limits
     t_c = _col(cmds, "t")
     u = _col(cmds, "force_n")
-    ax_u.plot(t_c, u, lw=0.8, label="force command")
-    ax_u.plot(t_c, _col(cmds, "requested_n"), lw=0.5, alpha=0.6, label="MPC request")
+    # the command (after the safety gate) wide and light underneath, the MPC's request thin
+    # and dashed on top: where they differ, the gate clamped or rate-limited the request
+    ax_u.plot(t_c, u, lw=2.2, alpha=0.45, color="C0", zorder=2, label="force command (sent)")
+    ax_u.plot(
+        t_c,
+        _col(cmds, "requested_n"),
+        lw=0.7,
+        ls=(0, (3, 1.5)),
+        color="C1",
+        zorder=3,
+        label="MPC request",
+    )
     u_min = next((r["force_min_n"] for r in cmds if r.get("force_min_n") is not None), -3000.0)
     u_max = next((r["force_max_n"] for r in cmds if r.get("force_max_n") is not None), 3000.0)
     for lim in (u_min, u_max):
         ax_u.axhline(lim, color="k", ls="--", lw=0.8)
+    if open_loop and cmds:  # where the log stands while the plan asks to drive
+        standing = (np.nan_to_num(_col(cmds, "v_mps")) < 0.5) & (
+            np.nan_to_num(_col(cmds, "v_ref_mps")) > 1.0
+        )
+        if standing.any():
+            ax_u.fill_between(
+                t_c,
+                0.0,
+                1.0,
+                where=standing,
+                transform=ax_u.get_xaxis_transform(),
+                color="C7",
+                alpha=0.2,
+                lw=0.0,
+                label="log stands, v_ref > 0\n(open loop: the command\ncannot move it)",
+            )
     ax_u.set_ylabel("force [N]")
     ax_u.set_title(f"Force command (limits {u_min:+.0f} / {u_max:+.0f} N)")
-    ax_u.legend(loc="upper left")
+    _legend_outside(ax_u)
 
     # 4. grade along the route
     if refs:
@@ -134,6 +208,8 @@ def make_report(path: Path, out: Path) -> dict[str, Any]:
         "out": str(out),
         "mcap": str(path),
         "panels": 5,
+        "drive": drive,
+        "open_loop": open_loop,
         "messages": {k: len(v) for k, v in sorted(topics.items())},
         "energy_kwh": float(energy[-1]) if energy.size else 0.0,
     }
