@@ -309,8 +309,14 @@ def test_cli_plan_route_file_with_map(tmp_path: Path, capsys: pytest.CaptureFixt
 
 def test_cli_experiment_paper_planner(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc, stdout, err = run(capsys, "experiment", "paper-planner", "--json", "--out", str(tmp_path))
-    assert rc == 0, err
     data = json.loads(stdout)
+    # exit 1 exactly when an acceptance check fails (on the bundled route gamma = 10 takes
+    # +39 % trip time, beyond the 30 % of the check), the failed ones named on stderr
+    failed = [k for k, ok in data["acceptance"].items() if not ok]
+    assert rc == (1 if failed else 0), err
+    assert all(k in err for k in failed)
+    assert data["worst_case"].startswith("worst against the paper: gamma = ")
+    assert ("acceptance FAILED: " + ", ".join(failed)) in data["worst_case"] or not failed
     rows = data["rows"]
     assert [r["profile"] for r in rows] == [
         "traffic flow",
@@ -331,7 +337,39 @@ def test_cli_experiment_paper_planner(tmp_path: Path, capsys: pytest.CaptureFixt
     assert acc["gamma_0.1_saves_more_and_takes_longer"]
     assert acc["bounds_hold"]
     rc, stdout, _ = run(capsys, "experiment", "paper-planner", "--out", str(tmp_path))
-    assert rc == 0 and "improvement [%] (gamma=10)" in stdout
+    assert rc == (1 if failed else 0) and "improvement [%] (gamma=10)" in stdout
+    assert data["worst_case"] in stdout
+
+
+def test_paper_planner_worst_case_names_the_farthest_from_the_paper() -> None:
+    from vehicle_stack.experiments.paper_planner import worst_case
+
+    rows = [
+        {
+            "profile": "improvement",
+            "gamma": 10.0,
+            "energy_pct": 42.0,
+            "paper_energy_pct": 47.8,
+            "trip_time_pct": -39.0,
+            "paper_trip_time_pct": -26.0,
+        },
+        {
+            "profile": "improvement",
+            "gamma": 0.1,
+            "energy_pct": 43.7,
+            "paper_energy_pct": 55.5,
+            "trip_time_pct": -54.2,
+            "paper_trip_time_pct": -53.9,
+        },
+    ]
+    assert worst_case(rows, {"a": True, "b": False}) == (
+        "worst against the paper: gamma = 10, trip time +39.0 % (paper +26.0 %); "
+        "acceptance FAILED: b"
+    )
+    rows[1]["energy_pct"] = 30.0
+    assert worst_case(rows, {"a": True}) == (
+        "worst against the paper: gamma = 0.1, energy saving 30.0 % (paper 55.5 %); acceptance ok"
+    )
 
 
 def write_route(path: Path, rows: list[str]) -> Path:

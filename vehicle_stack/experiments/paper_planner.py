@@ -123,8 +123,14 @@ def run(out_dir: Path, runs: int | None = None, route: str = DEFAULT_ROUTE) -> d
         plans[f"{g:g}"] = str(path)
     pareto = out_dir / f"{NAME}_pareto.png"
     profiles = out_dir / f"{NAME}_profiles.png"
-    _plot_pareto(pareto, sweep, base)
-    _plot_profiles(profiles, grid, base, results)
+    ran = (
+        f"experiment {NAME}: DP planner on route {route} "
+        f"({(grid.s_m[-1] - grid.s_m[0]) / 1e3:.1f} km), against the traffic-flow profile; "
+        f"gamma sweep {SWEEP[0]:g}-{SWEEP[-1]:g}"
+    )
+    worst = worst_case(rows, acceptance)
+    _plot_pareto(pareto, sweep, base, f"{ran}\n{worst}")
+    _plot_profiles(profiles, grid, base, results, ran)
     result = {
         "experiment": NAME,
         "route": str(inputs.route_path),
@@ -133,6 +139,7 @@ def run(out_dir: Path, runs: int | None = None, route: str = DEFAULT_ROUTE) -> d
         "power_billed_at": "mean step speed (v + v_next) / 2",
         "rows": rows,
         "acceptance": acceptance,
+        "worst_case": worst,
         "paper_time_increase_at": _front_at(grid, base, sweep, -PAPER_IMPROVEMENT[10.0][1]),
         "front_at_30_pct_time_increase": _front_at(grid, base, sweep, 30.0),
         "sweep": sweep,
@@ -143,6 +150,27 @@ def run(out_dir: Path, runs: int | None = None, route: str = DEFAULT_ROUTE) -> d
     }
     (out_dir / f"{NAME}.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
+
+
+def worst_case(rows: list[dict[str, Any]], acceptance: dict[str, bool]) -> str:
+    """The improvement farthest from the paper's (in % points), and the failed checks."""
+    worst = max(
+        (
+            (abs(r[f"{k}_pct"] - r[f"paper_{k}_pct"]), r["gamma"], k, r)
+            for r in rows
+            if r["profile"] == "improvement"
+            for k in ("energy", "trip_time")
+        ),
+        key=lambda w: w[0],
+    )
+    _, gamma, key, r = worst
+    if key == "energy":
+        what = f"energy saving {r['energy_pct']:.1f} % (paper {r['paper_energy_pct']:.1f} %)"
+    else:  # the table's trip time "improvement" is minus the increase
+        what = f"trip time +{-r['trip_time_pct']:.1f} % (paper +{-r['paper_trip_time_pct']:.1f} %)"
+    text = f"worst against the paper: gamma = {gamma:g}, {what}"
+    failed = [k for k, ok in acceptance.items() if not ok]
+    return text + (f"; acceptance FAILED: {', '.join(failed)}" if failed else "; acceptance ok")
 
 
 def render(result: dict[str, Any]) -> str:
@@ -167,6 +195,7 @@ def render(result: dict[str, Any]) -> str:
     lines.append("")
     for key, ok in result["acceptance"].items():
         lines.append(f"{'ok  ' if ok else 'FAIL'} {key}")
+    lines.append(result["worst_case"])
     paper_t = result["paper_time_increase_at"]
     if paper_t:
         lines.append(
@@ -178,16 +207,19 @@ def render(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _plot_pareto(path: Path, sweep: list[dict[str, Any]], base: dp.Profile) -> None:
+def _plot_pareto(path: Path, sweep: list[dict[str, Any]], base: dp.Profile, caption: str) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-    fig = Figure(figsize=(11, 4.5))
+    fig = Figure(figsize=(11, 5.2), layout=ConstrainedLayoutEngine(rect=(0.0, 0.07, 1.0, 0.93)))
     FigureCanvasAgg(fig)
+    fig.suptitle("Energy against trip time: the DP planner's Pareto front", fontsize=12)
+    fig.text(0.5, 0.005, caption, ha="center", va="bottom", fontsize=8.5)
     ax, rel = fig.subplots(1, 2)
     t = [r["trip_time_min"] for r in sweep]
     e = [r["energy_kwh"] for r in sweep]
-    ax.plot(t, e, "o-", color="tab:red", label="DP optimum (gamma sweep)")
+    ax.plot(t, e, "o-", color="tab:red", label="DP optimum (labels: gamma)")
     for r in sweep:
         ax.annotate(
             f"{r['gamma']:g}",
@@ -199,16 +231,27 @@ def _plot_pareto(path: Path, sweep: list[dict[str, Any]], base: dp.Profile) -> N
     ax.plot([base.trip_time_s / 60.0], [base.energy_kwh], "s", color="k", label="traffic flow")
     ax.set_xlabel("trip time [min]")
     ax.set_ylabel("traction energy [kWh]")
-    ax.set_title("bundled route")
+    ax.set_title("absolute (this route)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
     rel.plot(
         [r["trip_time_increase_pct"] for r in sweep],
         [r["energy_saving_pct"] for r in sweep],
         "o-",
         color="tab:red",
-        label="this route",
+        label="this route (DP sweep)",
     )
+    for r in sweep:
+        if r["gamma"] in GAMMAS:  # the paper's two gammas, here, beside the paper's points
+            rel.annotate(
+                f"here {r['gamma']:g}",
+                (r["trip_time_increase_pct"], r["energy_saving_pct"]),
+                fontsize=7,
+                xytext=(-8, 8),
+                textcoords="offset points",
+                ha="right",
+                color="tab:red",
+            )
     paper = list(PAPER_IMPROVEMENT.items())
     rel.plot(
         [-p[1][1] for p in paper],
@@ -221,28 +264,43 @@ def _plot_pareto(path: Path, sweep: list[dict[str, Any]], base: dp.Profile) -> N
         rel.annotate(
             f"paper {g:g}", (-dt, de), fontsize=7, xytext=(3, -9), textcoords="offset points"
         )
-    rel.axhline(40.0, color="0.6", lw=0.8, ls="--")
-    rel.axvline(30.0, color="0.6", lw=0.8, ls="--")
+    rel.axhline(40.0, color="0.6", lw=0.8, ls="--", label="acceptance: saving >= 40 %")
+    rel.axvline(30.0, color="0.6", lw=0.8, ls=":", label="acceptance: time <= +30 %")
     rel.set_xlabel("trip time increase [%]")
     rel.set_ylabel("energy saving [%]")
-    rel.set_title("against the traffic-flow profile")
+    rel.set_title("relative to the traffic-flow profile (labels: gamma)")
     rel.grid(alpha=0.3)
-    rel.legend(fontsize=8)
-    fig.tight_layout()
+    rel.legend(fontsize=8, loc="lower right")
     fig.savefig(path, dpi=110)
 
 
 def _plot_profiles(
-    path: Path, grid: dp.StageGrid, base: dp.Profile, results: dict[float, dp.DPResult]
+    path: Path,
+    grid: dp.StageGrid,
+    base: dp.Profile,
+    results: dict[float, dp.DPResult],
+    caption: str,
 ) -> None:
+    import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-    fig = Figure(figsize=(12, 6))
+    fig = Figure(figsize=(12, 6.6), layout=ConstrainedLayoutEngine(rect=(0.0, 0.07, 1.0, 0.93)))
     FigureCanvasAgg(fig)
-    ax, axg = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    fig.suptitle("Speed profiles: traffic flow against the DP optimum", fontsize=12)
     km = grid.s_m / 1000.0
     kmh = 3.6
+    # the worst case: where an optimal profile is farthest below the traffic flow's
+    below = {g: (base.plan.v_ref_mps - r.plan.v_ref_mps) * kmh for g, r in results.items()}
+    g_w = max(below, key=lambda g: float(np.max(below[g])))
+    i_w = int(np.argmax(below[g_w]))
+    worst = (
+        f"largest slow-down: gamma = {g_w:g} at {km[i_w]:.2f} km, "
+        f"{below[g_w][i_w]:.0f} km/h below the traffic-flow profile"
+    )
+    fig.text(0.5, 0.005, f"{caption}\n{worst}", ha="center", va="bottom", fontsize=8.5)
+    ax, axg = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     ax.fill_between(
         km,
         grid.v_lo_mps * kmh,
@@ -255,12 +313,20 @@ def _plot_profiles(
     ax.plot(km, base.plan.v_ref_mps * kmh, color="tab:blue", lw=0.8, label="traffic-flow profile")
     for (g, r), c in zip(results.items(), ("tab:red", "tab:purple"), strict=False):
         ax.plot(km, r.plan.v_ref_mps * kmh, color=c, lw=1.0, label=f"optimal, gamma = {g:g}")
+    ax.annotate(
+        f"largest slow-down\n(gamma = {g_w:g})",
+        (km[i_w], results[g_w].plan.v_ref_mps[i_w] * kmh),
+        xytext=(0, -38),
+        textcoords="offset points",
+        ha="center",
+        fontsize=8,
+        arrowprops={"arrowstyle": "->", "lw": 0.8},
+    )
     ax.set_ylabel("speed [km/h]")
-    ax.legend(fontsize=8, ncol=3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.grid(alpha=0.3)
     axg.plot(km, 100.0 * grid.grade, color="tab:green", lw=0.8)
     axg.set_ylabel("grade [%]")
-    axg.set_xlabel("distance [km]")
+    axg.set_xlabel("distance along the route [km]")
     axg.grid(alpha=0.3)
-    fig.tight_layout()
     fig.savefig(path, dpi=100)
