@@ -194,11 +194,9 @@ def test_unknown_command_is_one_line_with_the_commands() -> None:
 def test_numeric_option_errors_name_the_option(
     line: str, message: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(line.split())
-    assert exc.value.code == 2
+    assert main(line.split()) == 2  # bad input, before the command runs
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and message in err[0], err
+    assert err == [f"vehicle-stack: {message}"]
 
 
 def test_simulate_mf4_fails_before_simulating(tmp_path: Path) -> None:

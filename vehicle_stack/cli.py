@@ -43,8 +43,10 @@ COMMANDS = (
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (exit 2) that name the option: ``vehicle-stack plan:
-    --gamma must be >= 0, got -1``; an unknown command is named with the list of commands."""
+    """argparse with one-line errors (exit 2); an unknown command is named with the list of
+    commands. An option's value out of its range (``commands/_options.py``) is bad input,
+    an :class:`InputError` naming the option, ``vehicle-stack: --gamma must be >= 0, got
+    -1``: ``main`` returns 2 as for any bad input."""
 
     def error(self, message: str) -> NoReturn:
         choice = re.match(
@@ -56,8 +58,7 @@ class Parser(argparse.ArgumentParser):
         else:
             option = re.match(r"argument ([^:]+): (must .*)", message)
             if option:
-                name = option.group(1).split("/")[-1]
-                message = f"{name} {option.group(2)}"
+                raise InputError(f"{option.group(1).split('/')[-1]} {option.group(2)}")
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
@@ -81,7 +82,11 @@ def _print_result(result: dict[str, Any], as_json: bool) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except InputError as exc:  # an option's value out of range
+        print(f"vehicle-stack: {exc}", file=sys.stderr)
+        return 2
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
