@@ -248,3 +248,38 @@ def test_rejection_reasons_in_the_docs_are_the_codes() -> None:
     docs = (root / "docs" / "cli.md").read_text().split("## Rejection reasons")[1]
     documented = set(re.findall(r"^\| `(\w+)` \|", docs.split("\n## ")[0], re.M))
     assert documented == reasons
+
+
+def test_demo_table_names_the_estimator_block_as_the_json_does(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The table's row is the JSON's ``ekf`` block (the map-aided estimator, whatever its
+    kind), named as such, with the kind from ``estimator``."""
+    from vehicle_stack.commands.demo import _print_demo_table
+
+    block = {"rmse_m": 2.98, "final_error_m": 0.8}
+    result = {
+        "log": "hilly-drive.blf",
+        "frames": 10,
+        "frames_used": 10,
+        "frames_rejected": {},
+        "duration_s": 1.0,
+        "estimator": "map_odometry",
+        "ekf": block,
+        "dead_reckoning": {"rmse_m": 32.8, "final_error_m": 57.2},
+        "control": {
+            "commands": 1,
+            "modes": {},
+            "solve_us_p50": 1.0,
+            "solve_us_p99": 2.0,
+            "energy_kwh": 0.4,
+        },
+        "realtime_factor": 50.0,
+        "summary": "s.json",
+    }
+    _print_demo_table(result)
+    rows = capsys.readouterr().out.splitlines()
+    row = next(r for r in rows if r.startswith("map-aided estimator"))
+    assert row.split("  ")[0] == "map-aided estimator (map_odometry) RMSE / final"
+    assert row.endswith("2.98 m / 0.80 m")
+    assert not any(r.startswith("map_odometry RMSE") for r in rows)
