@@ -625,6 +625,24 @@ def test_load_track_gpx_errors(tmp_path: Path, text: str, message: str) -> None:
     with pytest.raises(InputError, match=message) as info:
         load_track(path)
     assert "bad_track.gpx" in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_load_track_gpx_names_the_point_gpxpy_refused(tmp_path: Path) -> None:
+    """gpxpy's error names no point: the reader finds it (its kind and number)."""
+    path = tmp_path / "t.gpx"
+    path.write_text(
+        '<gpx><trk><trkseg><trkpt lat="1" lon="2"><ele>1</ele></trkpt><trkpt lat="1"/>'
+        '<trkpt lat="1" lon="2"><ele>x</ele></trkpt></trkseg></trk></gpx>'
+    )
+    with pytest.raises(InputError, match=r"t\.gpx: trkpt #2 has a missing or bad lat/lon"):
+        load_track(path)
+    path.write_text(
+        '<gpx><rte><rtept lat="1" lon="2"><ele>1</ele></rtept>'
+        '<rtept lat="1" lon="2"><ele>high</ele></rtept></rte></gpx>'
+    )
+    with pytest.raises(InputError, match=r"t\.gpx: rtept #2 has a bad <ele> value 'high'$"):
+        load_track(path)
 
 
 def test_load_track_csv_and_build_map(tmp_path: Path) -> None:

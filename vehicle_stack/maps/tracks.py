@@ -95,7 +95,8 @@ def _load_gpx(path: Path) -> tuple[FloatArray, FloatArray, FloatArray]:
         line = f":{found.group(1)}" if found else ""
         raise InputError(f"{path}{line}: not a valid GPX/XML file ({exc})") from None
     except gpxpy.gpx.GPXException as exc:
-        raise InputError(f"{path}: {_gpx_problem(str(exc))} ({exc})") from None
+        problem = _bad_point(path) or f"{_gpx_problem(str(exc))} ({exc})"
+        raise InputError(f"{path}: {problem}") from None
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not a UTF-8 GPX file ({exc.reason})") from None
     points: list[gpxpy.gpx.GPXTrackPoint | gpxpy.gpx.GPXRoutePoint]
@@ -106,6 +107,35 @@ def _load_gpx(path: Path) -> tuple[FloatArray, FloatArray, FloatArray]:
     lon = np.array([p.longitude for p in points], dtype=float)
     alt = np.array([np.nan if p.elevation is None else p.elevation for p in points], dtype=float)
     return lat, lon, alt
+
+
+def _bad_point(path: Path) -> str | None:
+    """Which point gpxpy refused, and why (gpxpy's message names neither): the first
+    ``trkpt``/``rtept`` with a missing or bad lat/lon or a bad ``<ele>``, numbered in the
+    file's order of its kind; None when no such point is found."""
+    counts = {"trkpt": 0, "rtept": 0}
+    try:
+        for el in ET.parse(path).getroot().iter():
+            kind = el.tag.rsplit("}", 1)[-1]
+            if kind not in counts:
+                continue
+            counts[kind] += 1
+            i = counts[kind]
+            try:
+                float(el.attrib["lat"])
+                float(el.attrib["lon"])
+            except (KeyError, ValueError):
+                return f"{kind} #{i} has a missing or bad lat/lon attribute ({el.attrib!r})"
+            for child in el:
+                if child.tag.rsplit("}", 1)[-1] == "ele":
+                    text = (child.text or "").strip()
+                    try:
+                        float(text or "nan")
+                    except ValueError:
+                        return f"{kind} #{i} has a bad <ele> value {text!r}"
+    except (ET.ParseError, OSError):
+        return None
+    return None
 
 
 def _gpx_problem(message: str) -> str:
