@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._options import add_json
 from vehicle_stack.commands.replay import add_replay_options, replay_json
 
 if TYPE_CHECKING:
@@ -25,7 +26,7 @@ def add_parser(subparsers: Subparsers) -> None:
     p.add_argument("--log", help="another drive instead of the bundled one")
     add_replay_options(p)
     p.add_argument("--no-record", action="store_true", help="no Zenoh recorder, MCAP, report")
-    p.add_argument("--json", action="store_true")
+    add_json(p)
     p.set_defaults(func=run)
 
 
@@ -43,7 +44,8 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     with _progress_bar(log_path, not args.json and sys.stderr.isatty()) as progress:
         result = replay_json(args, log_path, record, progress)
     if record is not None:
-        result["report"] = make_report(record, out / "report.png")["out"]
+        drive = f"{log_path.name}, profile {result['profile']}"
+        result["report"] = make_report(record, out / "report.png", drive, open_loop=True)["out"]
     summary = out / "summary.json"
     summary.write_text(json.dumps(result, indent=2) + "\n")
     result["summary"] = str(summary)
@@ -104,7 +106,7 @@ def _print_demo_table(r: dict[str, Any]) -> None:
             f"{r['frames']} ({r['frames_used']} / {sum(r['frames_rejected'].values())})",
         ),
         ("drive duration", f"{r['duration_s']:.1f} s"),
-        (f"{r['estimator']} RMSE / final", _errors(ekf)),
+        (f"map-aided estimator ({r['estimator']}) RMSE / final", _errors(ekf)),
         ("dead reckoning RMSE / final", _errors(dr)),
         ("commands", f"{c['commands']}  modes {c['modes']}"),
         ("MPC solve p50 / p99", f"{c['solve_us_p50']:.0f} us / {c['solve_us_p99']:.0f} us"),
