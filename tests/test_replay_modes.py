@@ -131,9 +131,11 @@ def test_realtime_replay_onto_a_bus_sends_the_same_commands_at_log_pace(
     ]
 
 
-def test_a_bus_needs_both_interface_and_channel(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["replay", str(PAPER), "--interface", "virtual", "--json"]) == 2
-    assert "--channel" in capsys.readouterr().err
+def test_a_bus_is_named_by_its_interface(capsys: pytest.CaptureFixture[str]) -> None:
+    # python-can's options: a channel alone would take the interface from python-can's
+    # config file, and a replay sends on no bus the user did not name
+    assert main(["replay", str(PAPER), "--channel", "vcan0", "--json"]) == 2
+    assert "-i/--interface" in capsys.readouterr().err
 
 
 def test_realtime_pacing_survives_a_bogus_stamp_far_ahead(

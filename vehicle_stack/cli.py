@@ -15,6 +15,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from vehicle_stack.commands._bus import LazyParser
 from vehicle_stack.errors import InputError
 
 # vehicle_stack.commands.<module>, each with add_parser(subparsers) and run(args), in the
@@ -37,7 +38,8 @@ COMMANDS = (
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vehicle-stack", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr")
-    sub = parser.add_subparsers(dest="command", required=True)
+    # the commands' parsers add some options at their first use (commands/_bus.py)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=LazyParser)
     for name in COMMANDS:
         importlib.import_module(f"vehicle_stack.commands.{name}").add_parser(sub)
     return parser

@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._bus import add_bus_options, bus_named, open_bus_from_args
 from vehicle_stack.commands._options import add_stack_inputs
 from vehicle_stack.errors import InputError
 
@@ -33,8 +34,7 @@ def add_parser(subparsers: Subparsers) -> None:
     p.add_argument(
         "--realtime", action="store_true", help="pace the frames at their log times (MessageSync)"
     )
-    p.add_argument("--interface", help="send the stack's frames on this python-can interface")
-    p.add_argument("--channel", help="... and channel (vcan0, can0, ...)")
+    add_bus_options(p, "bus arguments (python-can's; none: nothing is sent on any bus)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 
@@ -74,15 +74,16 @@ def replay_json(
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    if (args.interface is None) != (args.channel is None):
-        raise InputError("replay: --interface and --channel name a bus together")
-    if args.interface is None:
+    if not bus_named(args):
         return replay_json(args, Path(args.log), realtime=args.realtime)
+    if "interface" not in args:
+        # python-can would take the interface from its config file: a replay sends on a
+        # bus only when the user names one
+        raise InputError("replay: a bus is named with -i/--interface")
     from vehicle_stack.io.logs import read_log
-    from vehicle_stack.stack.live import open_bus
 
     read_log(Path(args.log))  # a bad log is reported before the bus is opened
-    bus = open_bus(args.interface, args.channel)
+    bus = open_bus_from_args(args)
     try:
         return replay_json(args, Path(args.log), realtime=args.realtime, bus=bus)
     finally:

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._bus import add_bus_options, bus_label, open_bus_from_args
 from vehicle_stack.commands._options import add_stack_inputs
 
 if TYPE_CHECKING:
@@ -19,8 +20,7 @@ LIVE_HISTORY = 1000
 
 def add_parser(subparsers: Subparsers) -> None:
     p = subparsers.add_parser("run", help="live on a CAN bus until SIGINT/SIGTERM")
-    p.add_argument("--interface", required=True, help="python-can interface (socketcan, ...)")
-    p.add_argument("--channel", required=True, help="bus channel (vcan0, can0, ...)")
+    add_bus_options(p, "bus arguments (python-can's: the bus the stack runs on)")
     add_stack_inputs(p, "", " (no route: no commands are computed)")
     p.add_argument("--health-log", metavar="F.jsonl", help="also append the health to a file")
     p.add_argument("--json", action="store_true", help="print a summary JSON on exit")
@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     from vehicle_stack.can.bus import BusMonitor, link_probe
     from vehicle_stack.config import load_config
     from vehicle_stack.stack.build import build_pipeline, load_inputs
-    from vehicle_stack.stack.live import bus_health, open_bus, run_loop, stop_on_signals
+    from vehicle_stack.stack.live import bus_health, run_loop, stop_on_signals
     from vehicle_stack.telemetry.publisher import make_publisher
 
     config = load_config(Path(args.config) if args.config else None)
@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         Path(args.route) if args.route else None,
         Path(args.plan) if args.plan else None,
     )
-    bus = open_bus(args.interface, args.channel)
+    bus = open_bus_from_args(args)
     monitor = BusMonitor(link=link_probe(bus))
     publisher = make_publisher(config, Path(args.health_log) if args.health_log else None)
     pipeline = build_pipeline(
@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     )
     stop = threading.Event()
     stop_on_signals(stop)
-    print(f"vehicle-stack: running on {args.interface}:{args.channel}", file=sys.stderr, flush=True)
+    print(f"vehicle-stack: running on {bus_label(args)}", file=sys.stderr, flush=True)
     try:
         stats = run_loop(bus, pipeline, stop, monitor=monitor)
     finally:

@@ -30,12 +30,19 @@ from vehicle_stack.stack.pipeline import Pipeline
 log = logging.getLogger(__name__)
 
 
-def open_bus(interface: str, channel: str, **kwargs: Any) -> can.BusABC:
-    """The named bus; an interface that cannot be opened is an InputError. On SocketCAN
-    error frames are received and the stack's own frames are not."""
+def live_bus_kwargs(interface: str | None) -> dict[str, Any]:
+    """The stack's own bus keyword arguments: on SocketCAN error frames are received and
+    the stack's own frames are not."""
     if interface == "socketcan":
-        kwargs.setdefault("ignore_rx_error_frames", False)
-        kwargs.setdefault("receive_own_messages", False)
+        return {"ignore_rx_error_frames": False, "receive_own_messages": False}
+    return {}
+
+
+def open_bus(interface: str, channel: str, **kwargs: Any) -> can.BusABC:
+    """The named bus (``live_bus_kwargs`` under ``kwargs``); an interface that cannot be
+    opened is an InputError. The commands open theirs from python-can's options
+    (``commands/_bus.py``, ``open_bus_from_args``)."""
+    kwargs = {**live_bus_kwargs(interface), **kwargs}
     try:
         return can.Bus(interface=interface, channel=channel, **kwargs)
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
