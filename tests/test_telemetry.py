@@ -209,6 +209,8 @@ def test_recorder_exit_json_on_sigterm(tmp_path: Path) -> None:
         "messages": 0,
         "topics": {},
         "dropped": 0,
+        "missed": 0,
+        "gaps": [],
         "out": str(out),
         "files": [str(out)],
     }

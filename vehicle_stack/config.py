@@ -50,10 +50,15 @@ class TelemetryConfig:
     recorder_key: str = "vehicle/**"  # what the recorder subscribes to
     recorder_connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     flush_s: float = 0.5  # the recorder ends its chunk and flushes at least this often
+    # samples per topic the publisher keeps for a recorder that joins late (Zenoh's
+    # advanced publisher cache; 2000: 20 s of the 100 Hz IMU)
+    cache_samples: int = 2000
 
     def __post_init__(self) -> None:
         if self.queue_size < 1:
             raise ValueError("queue_size must be >= 1")
+        if self.cache_samples < 0:
+            raise ValueError("cache_samples must be >= 0")
         require_positive(self, "flush_s")
         if self.flush_s > 1.0:
             raise ValueError("flush_s must be <= 1 (kill -9 loses at most a second)")

@@ -8,6 +8,14 @@ half of them at full rate). A missing peer is fine: publishing into nothing is a
 ``lossless=True`` (offline replay with ``--record`` only) makes a full queue wait instead
 of dropping, so that a replay faster than real time is recorded completely.
 
+The publishers are Zenoh's advanced publishers (``zenoh.ext``): each keeps its last
+``cache_samples`` samples and announces itself (publisher detection) with sequence numbers
+(sample-miss detection, a sporadic heartbeat). A recorder up before the stack is routed to
+it only after discovery, seconds later (4 s measured, 31 of 200 messages recorded with a
+plain publisher); its advanced subscriber detects the late publisher and fetches that
+history, so it records the run from its first message, and reports the gaps it cannot
+recover (recorder.py). ``cache_samples=0``: plain publishers.
+
 ``log_path``: the same thread also appends the messages of ``log_topics`` (the health by
 default) to a JSON-lines file, one ``{"topic": ..., "payload": ...}`` per line, flushed per
 line (``run --health-log``); ``zenoh_on=False`` writes only that file.
@@ -24,6 +32,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import zenoh
+import zenoh.ext
 
 from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
@@ -33,6 +42,7 @@ from vehicle_stack.telemetry.zenoh_conf import zenoh_config
 log = logging.getLogger(__name__)
 
 POLL_S = 0.001  # the publisher thread's poll period when idle
+HEARTBEAT_S = 1.0  # the advanced publishers' sporadic heartbeat (last sequence number)
 
 
 class TelemetryPublisher:
@@ -48,6 +58,7 @@ class TelemetryPublisher:
         log_path: Path | None = None,
         log_topics: Sequence[str] = ("health",),
         zenoh_on: bool = True,
+        cache_samples: int = 2000,
     ) -> None:
         self.vehicle_id = vehicle_id
         self.lossless = lossless
@@ -62,8 +73,12 @@ class TelemetryPublisher:
         self._submitted = 0
         self._done = 0
         self._session = zenoh.open(zenoh_config(listen, connect)) if zenoh_on else None
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._publishers: dict[str, zenoh.Publisher | zenoh.ext.AdvancedPublisher] = {}
+        # plain publishers on the same keys, never put on: the advanced publisher has no
+        # matching status, these tell when a subscriber (the recorder) is routed
+        self._probes: dict[str, zenoh.Publisher] = {}
         self._key_root = key_root
+        self._cache_samples = cache_samples
         if self._session is not None:
             for topic in topics:
                 self._declare(topic)
@@ -76,12 +91,26 @@ class TelemetryPublisher:
         self._thread = threading.Thread(target=self._run, name="telemetry", daemon=True)
         self._thread.start()
 
-    def _declare(self, topic: str) -> zenoh.Publisher:
+    def _declare(self, topic: str) -> zenoh.Publisher | zenoh.ext.AdvancedPublisher:
         assert self._session is not None
-        pub = self._session.declare_publisher(
-            key_expr(self.vehicle_id, topic, self._key_root),
-            congestion_control=zenoh.CongestionControl.BLOCK,
-        )
+        key = key_expr(self.vehicle_id, topic, self._key_root)
+        block = zenoh.CongestionControl.BLOCK
+        pub: zenoh.Publisher | zenoh.ext.AdvancedPublisher
+        if self._cache_samples > 0:
+            pub = zenoh.ext.declare_advanced_publisher(
+                self._session,
+                key,
+                congestion_control=block,
+                cache=zenoh.ext.CacheConfig(self._cache_samples),
+                sample_miss_detection=zenoh.ext.MissDetectionConfig(
+                    heartbeat=None, sporadic_heartbeat=HEARTBEAT_S
+                ),
+                publisher_detection=True,
+            )
+            self._probes[topic] = self._session.declare_publisher(key)
+        else:
+            pub = self._session.declare_publisher(key, congestion_control=block)
+            self._probes[topic] = pub
         self._publishers[topic] = pub
         return pub
 
@@ -147,9 +176,9 @@ class TelemetryPublisher:
     def matched(self) -> bool:
         """Every declared publisher has a matching subscriber (e.g. the recorder)."""
         # a MatchingStatus at run time (the stubs say bool): accept both
-        return bool(self._publishers) and all(
+        return bool(self._probes) and all(
             bool(getattr(p.matching_status, "matching", p.matching_status))
-            for p in self._publishers.values()
+            for p in self._probes.values()
         )
 
     def wait_matched(self, timeout_s: float) -> bool:
@@ -180,7 +209,11 @@ class TelemetryPublisher:
         self._thread.join()
         for pub in self._publishers.values():
             pub.undeclare()
+        if self._cache_samples > 0:  # else the probes are the publishers
+            for probe in self._probes.values():
+                probe.undeclare()
         self._publishers.clear()
+        self._probes.clear()
         if self._session is not None:
             self._session.close()
         if self._log is not None:
@@ -212,6 +245,7 @@ def make_publisher(config: Config, log_path: Path | None = None) -> TelemetryPub
             connect=tel.connect,
             queue_size=tel.queue_size,
             key_root=tel.key_root,
+            cache_samples=tel.cache_samples,
             log_path=log_path,
             zenoh_on=zenoh_on,
         )

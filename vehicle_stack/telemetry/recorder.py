@@ -8,6 +8,14 @@ the payload's ``t_ns`` (the stack's clock), publish_time = receive time. The chu
 progress is ended and the file flushed at least every ``flush_s`` (<= 1 s), so a kill -9
 loses at most that; SIGINT/SIGTERM finish the file with its summary and index.
 
+The subscriber is Zenoh's advanced subscriber (``zenoh.ext``): it detects the stack's
+advanced publishers when they appear, even after itself, and fetches their cached history
+(publisher.py), so a recorder started before the stack records it from its first message.
+Gaps it detects and cannot recover (sample-miss listener: a source and a count) are
+counted in ``missed`` and listed in ``gaps`` of the exit JSON, and written in each file's
+MCAP metadata ``vehicle_stack.recorder`` (``missed``, ``gaps`` as JSON). Samples that left
+the publisher's cache before the recorder joined are not reported by Zenoh.
+
 A queryable ``vehicle_stack/recorder/<pid>`` answers with the counts so far (a replay
 waits on it before stopping the recorder, so that nothing in flight is cut off).
 """
@@ -28,6 +36,7 @@ from types import FrameType
 from typing import IO, Any
 
 import zenoh
+import zenoh.ext
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
@@ -40,6 +49,8 @@ from vehicle_stack.telemetry.zenoh_conf import zenoh_config
 
 STATS_ROOT = "vehicle_stack/recorder"
 GENERIC_SCHEMA: dict[str, Any] = {"type": "object"}
+METADATA_NAME = "vehicle_stack.recorder"
+MAX_GAPS = 100  # gaps listed (all are counted)
 
 
 def stats_key(pid: int) -> str:
@@ -69,6 +80,10 @@ class Recorder:
         self.written = 0
         self.dropped = 0
         self.topics: dict[str, int] = {}  # key expression -> messages written
+        self.missed = 0  # samples the advanced subscriber saw missing
+        self.gaps: list[dict[str, Any]] = []  # the first MAX_GAPS: source, missed, t_ns
+        self._file_gaps: list[dict[str, Any]] = []  # of the file being written
+        self._file_missed = 0
         self._queue: queue.Queue[tuple[str, bytes, int]] = queue.Queue(maxsize=queue_size)
         self._stop = threading.Event()
         self._channels: dict[str, int] = {}
@@ -76,7 +91,15 @@ class Recorder:
         out.parent.mkdir(parents=True, exist_ok=True)
         self._open(out)
         self._session = zenoh.open(zenoh_config(listen, connect))
-        self._sub = self._session.declare_subscriber(key, self._on_sample)
+        self._sub = zenoh.ext.declare_advanced_subscriber(
+            self._session,
+            key,
+            self._on_sample,
+            history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+            recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+            subscriber_detection=True,
+        )
+        self._misses = self._sub.sample_miss_listener(self._on_miss)
         self._stats = self._session.declare_queryable(stats_key(os.getpid()), self._on_query)
 
     def _open(self, path: Path) -> None:
@@ -96,8 +119,7 @@ class Recorder:
         too_big = self.rotate_bytes is not None and self._file.tell() >= self.rotate_bytes
         too_old = self.rotate_s is not None and time.monotonic() - self._opened >= self.rotate_s
         if too_big or too_old:
-            self._writer.finish()
-            self._file.close()
+            self._finish_file()
             n = len(self.files)
             self._open(self.out.with_name(f"{self.out.stem}.{n:03d}{self.out.suffix}"))
 
@@ -109,11 +131,34 @@ class Recorder:
         except queue.Full:
             self.dropped += 1
 
+    def _on_miss(self, miss: zenoh.ext.Miss) -> None:
+        n = int(miss.nb)
+        gap = {"source": str(miss.source), "missed": n, "t_ns": time.time_ns()}
+        self.missed += n
+        self._file_missed += n
+        if len(self.gaps) < MAX_GAPS:
+            self.gaps.append(gap)
+        if len(self._file_gaps) < MAX_GAPS:
+            self._file_gaps.append(gap)
+
+    def _finish_file(self) -> None:
+        """The gaps seen while this file was open as its metadata, then summary and index."""
+        gaps, self._file_gaps = self._file_gaps, []
+        missed, self._file_missed = self._file_missed, 0
+        self._writer.add_metadata(METADATA_NAME, {"missed": str(missed), "gaps": json.dumps(gaps)})
+        self._writer.finish()
+        self._file.close()
+
     def _on_query(self, query: zenoh.Query) -> None:
         query.reply(query.key_expr, json.dumps(self.stats()).encode())
 
     def stats(self) -> dict[str, Any]:
-        return {"received": self.received, "written": self.written, "dropped": self.dropped}
+        return {
+            "received": self.received,
+            "written": self.written,
+            "dropped": self.dropped,
+            "missed": self.missed,
+        }
 
     # -- writer (main thread) -----------------------------------------------------------
     def _channel(self, key: str) -> int:
@@ -168,6 +213,7 @@ class Recorder:
         return self.finish()
 
     def finish(self) -> dict[str, Any]:
+        self._misses.undeclare()
         self._sub.undeclare()
         self._stats.undeclare()
         while True:
@@ -176,13 +222,14 @@ class Recorder:
             except queue.Empty:
                 break
             self._write(key, data)
-        self._writer.finish()
-        self._file.close()
+        self._finish_file()
         self._session.close()
         return {
             "messages": self.written,
             "topics": dict(sorted(self.topics.items())),
             "dropped": self.dropped,
+            "missed": self.missed,
+            "gaps": self.gaps,
             "out": str(self.out),
             "files": [str(f) for f in self.files],
         }

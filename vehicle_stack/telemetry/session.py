@@ -46,6 +46,7 @@ class RecordedRun:
             queue_size=config.queue_size,
             key_root=config.key_root,
             lossless=lossless,
+            cache_samples=config.cache_samples,
         )
         cmd = [
             sys.executable,
@@ -107,6 +108,7 @@ class RecordedRun:
             "published": published,
             "publish_dropped": dropped,
             "recorder_dropped": result["dropped"],
+            "recorder_missed": result.get("missed", 0),
             "topics": result["topics"],
             "bytes": self.out.stat().st_size,
         }

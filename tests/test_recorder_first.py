@@ -1,0 +1,123 @@
+"""The recorder first, then the stack: every command frame is in the MCAP.
+
+``vehicle-stack record`` is started before anything listens on its connect endpoint; then
+the live stack (``run_loop`` on a python-can virtual bus fed by a thread at the drive's
+real pace) opens its publisher on that endpoint and controls at once, without waiting for
+the recorder. Zenoh routes the stack to the recorder only seconds later (its connect
+retries); the advanced publishers' cache and the recorder's advanced subscriber (history
+of late publishers) fill that in. Read back with the official ``mcap`` reader."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import can
+import pytest
+from mcap.reader import make_reader
+
+from tests.conftest import REPLAY_DIR, make_pipeline
+from vehicle_stack.can.codec import Codec
+from vehicle_stack.config import Config, TelemetryConfig
+from vehicle_stack.io.logs import read_log
+from vehicle_stack.planning.reference import References
+from vehicle_stack.stack.live import run_loop
+from vehicle_stack.telemetry.publisher import make_publisher
+from vehicle_stack.telemetry.recorder import METADATA_NAME, read_mcap, stats_key
+from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint
+
+RUN_S = 5.0
+
+
+def _recorder_first(tmp_path: Path, codec: Codec, refs: References, cache: int) -> dict:
+    endpoint = free_tcp_endpoint()
+    out = tmp_path / f"first-{cache}.mcap"
+    cmd = [sys.executable, "-m", "vehicle_stack", "record", "--out", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--connect", endpoint, "--flush-s", "0.2"], stdout=subprocess.PIPE, text=True
+    )
+    time.sleep(2.0)  # the recorder is up, retrying its connection to the stack
+    config = Config(telemetry=TelemetryConfig(listen=(endpoint,), cache_samples=cache))
+    pub = make_publisher(config)
+    assert pub is not None
+    pipeline = make_pipeline(config, codec, refs)
+    pipeline.publish = pub.publish
+    channel = f"vs-first-{cache}"
+    stack_bus = can.Bus(interface="virtual", channel=channel)
+    peer = can.Bus(interface="virtual", channel=channel)
+    sent: list[can.Message] = []
+    stop = threading.Event()
+    loop = threading.Thread(target=run_loop, args=(stack_bus, pipeline, stop))
+    loop.start()  # at once: no wait for the recorder
+    frames = list(read_log(REPLAY_DIR / "paper-sim.log"))
+    t0 = frames[0].timestamp
+    start = time.perf_counter()
+    try:
+        for f in frames:
+            rel = f.timestamp - t0
+            if rel >= RUN_S:
+                break
+            delay = start + rel - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            peer.send(f)
+            while (m := peer.recv(timeout=0)) is not None:
+                sent.append(m)
+    finally:
+        stop.set()
+        loop.join(timeout=10)
+        while (m := peer.recv(timeout=0.2)) is not None:
+            sent.append(m)
+        stack_bus.shutdown()
+        peer.shutdown()
+        pub.drain()
+        published = pub.count
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline:
+            stats = [json.loads(d) for d in pub.query(stats_key(proc.pid))]
+            if stats and stats[0]["received"] >= published:
+                break
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        stdout, _ = proc.communicate(timeout=30)
+        pub.close()
+    cmd_id = codec.messages["VS_FORCE_CMD"].frame_id
+    recorded = [r.json() for r in read_mcap(out) if r.topic.endswith("/command")]
+    with out.open("rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    return {
+        "command_frames": sum(m.arbitration_id == cmd_id for m in sent),
+        "commands": pipeline.n_commands,
+        "recorded_commands": len(recorded),
+        "published": published,
+        "result": json.loads(stdout.strip().splitlines()[-1]),
+        "metadata": meta.get(METADATA_NAME),
+    }
+
+
+def test_a_recorder_up_before_the_stack_records_every_command(
+    tmp_path: Path, codec: Codec, paper_references: References
+) -> None:
+    r = _recorder_first(tmp_path, codec, paper_references, cache=2000)
+    print(json.dumps({k: v for k, v in r.items() if k != "result"}))  # the figures (pytest -s)
+    assert r["commands"] >= 20
+    assert r["recorded_commands"] == r["commands"]  # zero missing
+    assert r["command_frames"] >= r["commands"]
+    assert r["result"]["messages"] == r["published"]
+    assert r["result"]["missed"] == 0 and r["result"]["gaps"] == []
+    assert r["metadata"] == {"missed": "0", "gaps": "[]"}
+
+
+@pytest.mark.parametrize("cache", [0])
+def test_without_the_cache_the_first_seconds_are_lost(
+    tmp_path: Path, codec: Codec, paper_references: References, cache: int
+) -> None:
+    """The failure the cache fixes, measured: plain publishers lose the stack's start."""
+    r = _recorder_first(tmp_path, codec, paper_references, cache=cache)
+    print(json.dumps({k: v for k, v in r.items() if k != "result"}))
+    assert r["recorded_commands"] < r["commands"]
