@@ -63,9 +63,10 @@ def calibrate_bias(
     from vehicle_stack.estimation.bias import fit_linear_bias, measured_inclination, slope_error
     from vehicle_stack.estimation.preprocessing import InclinationMeter
     from vehicle_stack.io.logs import read_log
+    from vehicle_stack.io.progress import Progress
     from vehicle_stack.messages import Acceleration, ReferencePosition, WheelSpeeds
     from vehicle_stack.stack.build import StackInputs, build_pipeline
-    from vehicle_stack.stack.replay import resolve_inputs
+    from vehicle_stack.stack.replay import read_manifest, resolve_inputs
 
     if not 0.0 <= t_from_s < t_to_s:
         raise InputError("the calibration stretch needs 0 <= --from < --to")
@@ -93,10 +94,15 @@ def calibrate_bias(
     # the receive path only: no map, no route
     pipeline = build_pipeline(quiet, StackInputs(inputs.codec), publish=collect)
     codec = pipeline.codec
-    for frame in read_log(inputs.log):
-        pipeline.process(frame)
-        if pipeline.clock > t_to_s + 5.0:
-            break
+    total = read_manifest(inputs.log).get("frames")
+    with Progress("calibrate-bias", total if isinstance(total, int) else None, "frames") as bar:
+        for frame in read_log(inputs.log):
+            pipeline.process(frame)
+            if pipeline.frames % 10_000 == 0:
+                bar.update_to(pipeline.frames)
+            if pipeline.clock > t_to_s + 5.0:
+                break
+        bar.update_to(pipeline.frames)
     if len(ref_t) < 2:
         raise InputError(f"{log}: no reference positions to calibrate against")
     t = np.array([x[0] for x in samples])

@@ -4,14 +4,11 @@ Zenoh recorder, its MCAP and report), a progress bar and a table of the results.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import sys
-from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vehicle_stack.commands.replay import add_replay_options, replay_json
+from vehicle_stack.commands.replay import add_replay_options, frames_progress, replay_json
 
 if TYPE_CHECKING:
     from vehicle_stack.commands import Subparsers
@@ -40,10 +37,11 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     off = args.no_record or not config.telemetry.enabled
     record = None if off else out / "run.mcap"
     log_path = Path(args.log) if args.log else BUNDLED_DRIVE
-    with _progress_bar(log_path, not args.json and sys.stderr.isatty()) as progress:
-        result = replay_json(args, log_path, record, progress)
-    if record is not None:
-        result["report"] = make_report(record, out / "report.png")["out"]
+    with frames_progress("demo", log_path) as progress:
+        result = replay_json(args, log_path, record, progress.update_to, phase=progress.phase)
+        if record is not None:
+            progress.phase("drawing the report")
+            result["report"] = make_report(record, out / "report.png")["out"]
     summary = out / "summary.json"
     summary.write_text(json.dumps(result, indent=2) + "\n")
     result["summary"] = str(summary)
@@ -51,29 +49,6 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         return result
     _print_demo_table(result)
     return None
-
-
-@contextlib.contextmanager
-def _progress_bar(log: Path, enabled: bool) -> Iterator[Callable[[int], None]]:
-    """A progress bar on stderr (tqdm) over the log's frames (total from its manifest)."""
-    from tqdm import tqdm
-
-    from vehicle_stack.stack.replay import read_manifest
-
-    total = read_manifest(log).get("frames")
-    with tqdm(
-        total=total if isinstance(total, int) else None,
-        unit=" frames",
-        unit_scale=True,
-        disable=not enabled,
-        file=sys.stderr,
-        desc="demo",
-    ) as bar:
-
-        def update(frames: int) -> None:
-            bar.update(frames - bar.n)
-
-        yield update
 
 
 def _errors(block: dict[str, float]) -> str:

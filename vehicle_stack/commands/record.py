@@ -20,6 +20,13 @@ def add_parser(subparsers: Subparsers) -> None:
     p.add_argument("--flush-s", type=float, help="flush period, s (default 0.5, at most 1)")
     p.add_argument("--rotate-mb", type=float, help="start NAME.001.mcap, ... past this size")
     p.add_argument("--rotate-s", type=float, help="start a new file after this many seconds")
+    p.add_argument(
+        "--status-s",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="a status line on stderr every S seconds (default 10; 0: none)",
+    )
     p.add_argument("--config", help="stack config TOML (the telemetry section)")
     p.add_argument("--json", action="store_true", help="(the exit JSON is always printed)")
     p.set_defaults(func=run, json=True)
@@ -38,4 +45,5 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         args.flush_s if args.flush_s is not None else tel.flush_s,
         args.rotate_mb,
         args.rotate_s,
+        status_s=args.status_s,
     )

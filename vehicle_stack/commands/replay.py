@@ -17,6 +17,7 @@ if TYPE_CHECKING:
     import can
 
     from vehicle_stack.commands import Subparsers
+    from vehicle_stack.io.progress import Progress
 
 
 def add_replay_options(p: argparse.ArgumentParser) -> None:
@@ -46,6 +47,7 @@ def replay_json(
     progress: Callable[[int], None] | None = None,
     realtime: bool = False,
     bus: can.BusABC | None = None,
+    phase: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     from vehicle_stack.config import load_config
     from vehicle_stack.io.logs import read_log
@@ -70,21 +72,40 @@ def replay_json(
         progress=progress,
         realtime=realtime,
         bus=bus,
+        phase=phase,
     )
 
 
+def frames_progress(desc: str, log_path: Path) -> Progress:
+    """A progress over the log's frames on stderr (the total from its manifest)."""
+    from vehicle_stack.io.progress import Progress
+    from vehicle_stack.stack.replay import read_manifest
+
+    total = read_manifest(log_path).get("frames")
+    return Progress(desc, total if isinstance(total, int) else None, "frames")
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    if not bus_named(args):
-        return replay_json(args, Path(args.log), realtime=args.realtime)
-    if "interface" not in args:
+    named = bus_named(args)
+    if named and "interface" not in args:
         # python-can would take the interface from its config file: a replay sends on a
         # bus only when the user names one
         raise InputError("replay: a bus is named with -i/--interface")
     from vehicle_stack.io.logs import read_log
 
-    read_log(Path(args.log))  # a bad log is reported before the bus is opened
-    bus = open_bus_from_args(args)
+    log_path = Path(args.log)
+    read_log(log_path)  # a bad log is reported before the bus is opened
+    bus = open_bus_from_args(args) if named else None
     try:
-        return replay_json(args, Path(args.log), realtime=args.realtime, bus=bus)
+        with frames_progress("replay", log_path) as progress:
+            return replay_json(
+                args,
+                log_path,
+                realtime=args.realtime,
+                bus=bus,
+                progress=progress.update_to,
+                phase=progress.phase,
+            )
     finally:
-        bus.shutdown()
+        if bus is not None:
+            bus.shutdown()

@@ -23,6 +23,13 @@ def add_parser(subparsers: Subparsers) -> None:
     add_bus_options(p, "bus arguments (python-can's: the bus the stack runs on)")
     add_stack_inputs(p, "", " (no route: no commands are computed)")
     p.add_argument("--health-log", metavar="F.jsonl", help="also append the health to a file")
+    p.add_argument(
+        "--status-s",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="a status line on stderr every S seconds (default 10; 0: none)",
+    )
     p.add_argument("--json", action="store_true", help="print a summary JSON on exit")
     p.set_defaults(func=run)
 
@@ -35,6 +42,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
 
     from vehicle_stack.can.bus import BusMonitor, link_probe
     from vehicle_stack.config import load_config
+    from vehicle_stack.io.progress import StatusLine
     from vehicle_stack.stack.build import build_pipeline, load_inputs
     from vehicle_stack.stack.live import bus_health, run_loop, stop_on_signals
     from vehicle_stack.telemetry.publisher import make_publisher
@@ -59,9 +67,21 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     stop = threading.Event()
     stop_on_signals(stop)
     print(f"vehicle-stack: running on {bus_label(args)}", file=sys.stderr, flush=True)
+
+    def counts() -> dict[str, Any]:
+        return {
+            "frames": pipeline.frames,
+            "commands": pipeline.n_commands,
+            "sent": monitor.sent,
+            "dropped": publisher.dropped if publisher is not None else 0,
+            "bus": monitor.state,
+        }
+
+    status = StatusLine("run", args.status_s, counts, _status_text).start()
     try:
         stats = run_loop(bus, pipeline, stop, monitor=monitor)
     finally:
+        status.stop()
         bus.shutdown()
         if publisher is not None:
             publisher.close()
@@ -79,3 +99,11 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         file=sys.stderr,
     )
     return summary if args.json else None
+
+
+def _status_text(now: dict[str, Any], last: dict[str, Any], dt: float) -> str:
+    rate = (now["frames"] - last["frames"]) / dt
+    return (
+        f"{now['frames']:,} frames in ({rate:,.0f}/s), {now['commands']:,} commands, "
+        f"{now['sent']:,} frames sent, telemetry dropped {now['dropped']}, bus {now['bus']}"
+    )

@@ -19,6 +19,7 @@ from vehicle_stack.config import Config
 from vehicle_stack.errors import InputError
 from vehicle_stack.experiments import output_and_runs
 from vehicle_stack.io.logs import read_log
+from vehicle_stack.io.progress import runs_progress
 from vehicle_stack.messages import ReferencePosition
 from vehicle_stack.sim.export import simulate_to_log
 from vehicle_stack.stack.build import StackInputs, build_pipeline
@@ -34,12 +35,15 @@ def run(out_dir: Path, runs: int | None) -> dict[str, Any]:
     config = Config()
     config = replace(config, estimator=replace(config.estimator, start="global"))
     rows = []
-    for seed in range(1, n + 1):
-        log = out_dir / f"hilly-drive-{seed}.blf"
-        if not log.exists():
-            simulate_to_log("hilly-drive", seed, log)
-        for entry in ENTRIES_S:
-            rows.append({"run": seed, "entered_at_s": entry, **drive(log, entry, config)})
+    bar, _ = runs_progress(f"experiment {NAME}", n * len(ENTRIES_S))
+    with bar:
+        for seed in range(1, n + 1):
+            log = out_dir / f"hilly-drive-{seed}.blf"
+            if not log.exists():
+                simulate_to_log("hilly-drive", seed, log)
+            for entry in ENTRIES_S:
+                rows.append({"run": seed, "entered_at_s": entry, **drive(log, entry, config)})
+                bar.advance()
     located = [r["located_after_m"] for r in rows if r["located_after_m"] is not None]
     return {
         "experiment": NAME,

@@ -21,6 +21,7 @@ from vehicle_stack.config import Config
 from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.estimation.map_matching import MatchConfig
 from vehicle_stack.experiments import output_and_runs
+from vehicle_stack.io.progress import runs_progress
 from vehicle_stack.sim.export import simulate_to_log
 from vehicle_stack.stack.replay import resolve_inputs, run_replay
 
@@ -34,21 +35,26 @@ def run(out_dir: Path, runs: int | None) -> dict[str, Any]:
     default = Config(estimator=EstimatorConfig(matching=exact_map))
     paper = Config(estimator=EstimatorConfig(kind="ekf", map_matching=False))
     rows = []
-    for seed in range(1, n + 1):
-        log = out_dir / f"paper-sim-{seed}.log"
-        simulate_to_log("paper-sim", seed, log)
-        ours = run_replay(resolve_inputs(log, default), default)
-        theirs = run_replay(resolve_inputs(log, paper), paper)
-        rows.append(
-            {
-                "run": seed,
-                "rmse_vi_m": ours["dead_reckoning"]["rmse_m"],
-                "rmse_ekf_m": ours["ekf"]["rmse_m"],
-                "rmse_paper_ekf_m": theirs["ekf"]["rmse_m"],
-                "final_vi_m": ours["dead_reckoning"]["final_error_m"],
-                "final_ekf_m": ours["ekf"]["final_error_m"],
-            }
-        )
+    bar, _ = runs_progress(f"experiment {NAME}", n)
+    with bar:
+        for seed in range(1, n + 1):
+            log = out_dir / f"paper-sim-{seed}.log"
+            simulate_to_log("paper-sim", seed, log)
+            bar.update_to(seed - 1 + 1 / 3)
+            ours = run_replay(resolve_inputs(log, default), default)
+            bar.update_to(seed - 1 + 2 / 3)
+            theirs = run_replay(resolve_inputs(log, paper), paper)
+            bar.update_to(seed)
+            rows.append(
+                {
+                    "run": seed,
+                    "rmse_vi_m": ours["dead_reckoning"]["rmse_m"],
+                    "rmse_ekf_m": ours["ekf"]["rmse_m"],
+                    "rmse_paper_ekf_m": theirs["ekf"]["rmse_m"],
+                    "final_vi_m": ours["dead_reckoning"]["final_error_m"],
+                    "final_ekf_m": ours["ekf"]["final_error_m"],
+                }
+            )
 
     def mean(key: str) -> float:
         return sum(r[key] for r in rows) / len(rows)

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from vehicle_stack.config import Config
+from vehicle_stack.io.progress import runs_progress
 from vehicle_stack.sim.closed_loop import (
     ClosedLoopRun,
     plan_for,
@@ -56,33 +57,42 @@ def run(out_dir: Path, runs: int | None = None, seed: int = 1) -> dict[str, Any]
     wall0 = time.perf_counter()
     lo, hi = SEGMENT
     seg: dict[str, dict[str, Any]] = {}
-    for label, offset in (("true position", 0.0), ("60 m ahead", OFFSET_M)):
-        r = run_closed_loop(
-            scenario, config, plan, "truth", offset, s_start=lo - WARM_UP_M, s_end=hi
-        )
-        seg[label] = {**_row(r, config, lo, hi), "paper_energy_kwh": PAPER[label]}
-    e_true, e_off = seg["true position"]["energy_kwh"], seg["60 m ahead"]["energy_kwh"]
-    increase = 100.0 * (e_off / e_true - 1.0)
-    rows = [{"position": k, **v} for k, v in seg.items()]
-    rows.append({"position": "increase [%]", "energy_pct": increase, "paper_energy_pct": 15.0})
+    bar, of_run = runs_progress(f"experiment {NAME}", 5)  # closed-loop runs
+    with bar:
+        for i, (label, offset) in enumerate((("true position", 0.0), ("60 m ahead", OFFSET_M))):
+            r = run_closed_loop(
+                scenario,
+                config,
+                plan,
+                "truth",
+                offset,
+                s_start=lo - WARM_UP_M,
+                s_end=hi,
+                progress=of_run(i),
+            )
+            seg[label] = {**_row(r, config, lo, hi), "paper_energy_kwh": PAPER[label]}
+        e_true, e_off = seg["true position"]["energy_kwh"], seg["60 m ahead"]["energy_kwh"]
+        increase = 100.0 * (e_off / e_true - 1.0)
+        rows = [{"position": k, **v} for k, v in seg.items()]
+        rows.append({"position": "increase [%]", "energy_pct": increase, "paper_energy_pct": 15.0})
 
-    whole: dict[str, dict[str, Any]] = {}
-    for pos in ("truth", "estimate", "dead_reckoning"):
-        r = run_closed_loop(scenario, config, plan, pos)
-        s = summarize(r, config)
-        whole[pos] = {
-            "energy_kwh": s["energy_kwh"],
-            "tracking_rmse_mps": s["tracking_rmse_mps"],
-            "trip_time_s": s["trip_time_s"],
-            "final_s_m": s["final_s_m"],
-            "max_abs_u_n": s["max_abs_u_n"],
-            "max_du_dt_n_per_s": s["max_du_dt_n_per_s"],
-            "within_limits": s["within_limits"],
-            "modes": s["modes"],
-            "estimator_errors": s["estimator_errors"],
-            "dead_reckoning_errors": s["dead_reckoning_errors"],
-            "wall_s": s["wall_s"],
-        }
+        whole: dict[str, dict[str, Any]] = {}
+        for i, pos in enumerate(("truth", "estimate", "dead_reckoning"), start=2):
+            r = run_closed_loop(scenario, config, plan, pos, progress=of_run(i))
+            s = summarize(r, config)
+            whole[pos] = {
+                "energy_kwh": s["energy_kwh"],
+                "tracking_rmse_mps": s["tracking_rmse_mps"],
+                "trip_time_s": s["trip_time_s"],
+                "final_s_m": s["final_s_m"],
+                "max_abs_u_n": s["max_abs_u_n"],
+                "max_du_dt_n_per_s": s["max_du_dt_n_per_s"],
+                "within_limits": s["within_limits"],
+                "modes": s["modes"],
+                "estimator_errors": s["estimator_errors"],
+                "dead_reckoning_errors": s["dead_reckoning_errors"],
+                "wall_s": s["wall_s"],
+            }
     e_t = whole["truth"]["energy_kwh"]
     for w in whole.values():
         w["energy_vs_truth_pct"] = 100.0 * (w["energy_kwh"] / e_t - 1.0)

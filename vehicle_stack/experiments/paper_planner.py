@@ -16,6 +16,7 @@ from typing import Any
 
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.plan_inputs import DEFAULT_ROUTE, load_inputs
+from vehicle_stack.io.progress import track
 from vehicle_stack.io.route_files import save_plan
 from vehicle_stack.planning import dp
 
@@ -80,7 +81,7 @@ def run(out_dir: Path, runs: int | None = None, route: str = DEFAULT_ROUTE) -> d
     base = dp.traffic_flow_profile(grid)
     results: dict[float, dp.DPResult] = {}
     solve_s: dict[str, float] = {}
-    for g in GAMMAS:
+    for g in track(GAMMAS, f"experiment {NAME}: DP", unit="solves"):
         t0 = time.perf_counter()
         results[g] = dp.solve(grid, g)
         solve_s[f"{g:g}"] = time.perf_counter() - t0
@@ -99,7 +100,7 @@ def run(out_dir: Path, runs: int | None = None, route: str = DEFAULT_ROUTE) -> d
             }
         )
     sweep = []
-    for g in SWEEP:
+    for g in track(SWEEP, f"experiment {NAME}: Pareto sweep", unit="solves"):
         res = results[g] if g in results else dp.solve(grid, g)
         sweep.append({"gamma": g, **_point(res.profile, base)})
     p10, p01 = (_point(results[g].profile, base) for g in GAMMAS)

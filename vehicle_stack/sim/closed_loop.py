@@ -182,6 +182,7 @@ def run_closed_loop(
     max_duration_s: float | None = None,
     faults: FaultInjector | None = None,
     publish: Callable[[str, object], None] | None = None,
+    progress: Callable[[float, float], None] | None = None,
 ) -> ClosedLoopRun:
     """Drive the scenario's route with the stack in the loop.
 
@@ -190,6 +191,7 @@ def run_closed_loop(
     ``drop_wheels``: plant times (from, to) in which the wheel-speed frames are lost.
     ``faults``: sensor and frame faults (``sim/faults.py``) on the way to the stack.
     ``publish``: the stack's telemetry callback (topic, message), as replay's.
+    ``progress(done_m, total_m)``: the stretch driven so far, every second of plant time.
     """
     if position not in POSITION_SOURCES:
         raise InputError(f"position {position!r} is not one of {', '.join(POSITION_SOURCES)}")
@@ -255,8 +257,11 @@ def run_closed_loop(
     standing_since: float | None = None
     t0_abs: float | None = None
     wall0 = time.perf_counter()
+    every_s = round(1.0 / PLANT_DT)
     for k in range(n_max):
         t = k * PLANT_DT
+        if progress is not None and k % every_s == 0:
+            progress(s - s0, s_stop - s0)
         while pending and pending[0][0] <= t + 1e-9:
             u = pending.pop(0)[1]
         g = grade_at(s)
@@ -382,6 +387,7 @@ def simulate_closed_loop(
 ) -> dict[str, Any]:
     """``simulate --closed-loop``: run, write the log (both directions) and side files."""
     from vehicle_stack.io.logs import write_log
+    from vehicle_stack.io.progress import Progress
     from vehicle_stack.sim.export import sidecar, write_manifest, write_side_files
 
     scenario = closed_loop_scenario(scenario_name, seed)
@@ -403,7 +409,10 @@ def simulate_closed_loop(
         route=load_route(base / files["route"]),
     )
     plan = load_plan(plan_file)
-    run = run_closed_loop(stack_scenario, config, plan, position=position)
+    with Progress("simulate", unit="m") as bar:
+        run = run_closed_loop(
+            stack_scenario, config, plan, position=position, progress=bar.update_to
+        )
     n = write_log(out, run.frames)
     duration = float(run.frames[-1].timestamp - run.frames[0].timestamp) if run.frames else 0.0
     metrics = summarize(run, config)

@@ -24,8 +24,12 @@ def sidecar(out: Path, kind: str) -> Path:
 
 def simulate_to_log(scenario_name: str, seed: int, out: Path) -> dict[str, Any]:
     """Drive the scenario, write the log (format from the extension) and its side files."""
+    from vehicle_stack.io.progress import Progress
+
     scenario = build_scenario(scenario_name, seed)
-    truth = drive(scenario)
+    with Progress("simulate", unit="m" if scenario.route is not None else "s") as bar:
+        truth = drive(scenario, bar.update_to)
+        bar.phase("sensor frames and the log")
     frames = sensor_frames(scenario, truth, Codec(load_profile("vehicle_stack")))
     out.parent.mkdir(parents=True, exist_ok=True)
     n = write_log(out, frames)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import can
@@ -40,8 +41,9 @@ class Truth:
     u: Array
 
 
-def drive(scenario: Scenario) -> Truth:
-    """Integrate the plant with the scenario's driver until it finishes."""
+def drive(scenario: Scenario, progress: Callable[[float, float], None] | None = None) -> Truth:
+    """Integrate the plant with the scenario's driver until it finishes. ``progress(done,
+    total)``: every second of plant time, the route's metres (or the cycle's seconds)."""
     p = scenario.vehicle
     driver: RouteDriver | CycleDriver
     if scenario.route is not None:
@@ -58,8 +60,16 @@ def drive(scenario: Scenario) -> Truth:
     ts, ss, vs, acc, gs, us = [], [], [], [], [], []
     s, v, u, t = float(scenario.road.s_min), 0.0, 0.0, 0.0
     linger = None
+    every_s = round(1.0 / PLANT_DT)
+    if scenario.route is not None:
+        s_first, s_last = float(scenario.route.s_m[0]), float(scenario.route.s_m[-1])
     for k in range(n_max):
         t = k * PLANT_DT
+        if progress is not None and k % every_s == 0:
+            if scenario.cycle is not None:
+                progress(t, float(scenario.cycle.t_s[-1]))
+            else:
+                progress(s - s_first, s_last - s_first)
         g = grade_at(s)
         if k % per_driver == 0:
             u = driver.force(t, s, v, g)

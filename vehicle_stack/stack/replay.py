@@ -149,6 +149,7 @@ def run_replay(
     progress: Callable[[int], None] | None = None,
     realtime: bool = False,
     bus: can.BusABC | None = None,
+    phase: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Feed the log through the pipeline; return the replay JSON.
 
@@ -160,7 +161,8 @@ def run_replay(
     ``out_log`` writes them to a log at the end.
     ``record``: publish the stage messages through Zenoh on loopback to a recorder
     process writing this MCAP (``mcap`` key of the JSON). ``progress(frames)`` is called
-    every 10,000 frames."""
+    every 10,000 frames; ``phase(text)`` names the step after the frames (the recorder's
+    finish)."""
     recorded = None
     if record is not None:
         from vehicle_stack.telemetry.session import RecordedRun
@@ -196,6 +198,8 @@ def run_replay(
     wall = time.perf_counter() - wall0
     if progress is not None:
         progress(pipeline.frames)
+    if recorded is not None and phase is not None:
+        phase("waiting for the recorder to write everything")
     mcap = recorded.finish() if recorded is not None else None
     if out_log is not None:
         write_log(out_log, sent)

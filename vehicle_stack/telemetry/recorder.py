@@ -44,6 +44,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from zstandard import ZstdError
 
+from vehicle_stack.io.progress import StatusLine
 from vehicle_stack.telemetry.schemas import SCHEMAS, topic_of
 from vehicle_stack.telemetry.zenoh_conf import zenoh_config
 
@@ -243,8 +244,10 @@ def record(
     flush_s: float,
     rotate_mb: float | None = None,
     rotate_s: float | None = None,
+    status_s: float = 0.0,
 ) -> dict[str, Any]:
-    """The ``record`` command: run until SIGINT/SIGTERM."""
+    """The ``record`` command: run until SIGINT/SIGTERM; ``status_s``: a status line on
+    stderr that often (messages, rate, drops, gaps, bytes)."""
     # handlers first: a signal that arrives while the session opens still stops cleanly
     started: list[Recorder] = []
     stopping = threading.Event()
@@ -260,7 +263,19 @@ def record(
     started.append(rec)
     if stopping.is_set():
         rec.stop()
-    return rec.run()
+    status = StatusLine("record", status_s, rec.stats, _status_text).start()
+    try:
+        return rec.run()
+    finally:
+        status.stop()
+
+
+def _status_text(now: dict[str, Any], last: dict[str, Any], dt: float) -> str:
+    rate = (now["received"] - last["received"]) / dt
+    return (
+        f"{now['received']:,} messages ({rate:,.0f}/s), {now['written']:,} written, "
+        f"dropped {now['dropped']}, missed {now['missed']}"
+    )
 
 
 # -- reading back ------------------------------------------------------------------------

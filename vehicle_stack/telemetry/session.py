@@ -61,6 +61,8 @@ class RecordedRun:
             config.recorder_key,
             "--flush-s",
             str(flush_s if flush_s is not None else config.flush_s),
+            "--status-s",
+            "0",  # the run's own progress says it all
         ]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
         if not self.publisher.wait_matched(START_TIMEOUT_S):
