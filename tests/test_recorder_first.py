@@ -9,8 +9,10 @@ of late publishers) fill that in. Read back with the official ``mcap`` reader.""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -121,3 +123,102 @@ def test_without_the_cache_the_first_seconds_are_lost(
     r = _recorder_first(tmp_path, codec, paper_references, cache=cache)
     print(json.dumps({k: v for k, v in r.items() if k != "result"}))
     assert r["recorded_commands"] < r["commands"]
+
+
+class _CuttableLink:
+    """A loopback TCP relay between the recorder and the stack's listen port, whose
+    connections can be cut (the recorder's Zenoh link goes down and comes back)."""
+
+    def __init__(self, target_port: int) -> None:
+        self.target = target_port
+        self.server = socket.socket()
+        self.server.bind(("127.0.0.1", 0))
+        self.server.listen(4)
+        self.endpoint = f"tcp/127.0.0.1:{self.server.getsockname()[1]}"
+        self.accepting = True
+        self.socks: list[socket.socket] = []
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                client, _ = self.server.accept()
+            except OSError:
+                return
+            if not self.accepting:
+                client.close()
+                continue
+            upstream = socket.create_connection(("127.0.0.1", self.target))
+            self.socks += [client, upstream]
+            for a, b in ((client, upstream), (upstream, client)):
+                threading.Thread(target=self._pipe, args=(a, b), daemon=True).start()
+
+    @staticmethod
+    def _pipe(a: socket.socket, b: socket.socket) -> None:
+        try:
+            while data := a.recv(65536):
+                b.sendall(data)
+        except OSError:
+            pass
+        for sock in (a, b):
+            with contextlib.suppress(OSError):
+                sock.close()
+
+    def cut(self) -> None:
+        self.accepting = False
+        for sock in self.socks:
+            with contextlib.suppress(OSError):
+                sock.shutdown(socket.SHUT_RDWR)
+                sock.close()
+        self.socks = []
+
+    def close(self) -> None:
+        self.cut()
+        self.server.close()
+
+
+@pytest.mark.parametrize("cache", [1, 2000])
+def test_a_gap_the_recorder_cannot_recover_is_reported(tmp_path: Path, cache: int) -> None:
+    """The recorder's link is cut for 2 s in a 6 s stream at 100 msg/s. With the cache
+    the advanced subscriber fetches what it missed: all recorded. With a 1-sample cache it
+    cannot: the sample-miss listener reports the rest, in the exit JSON and the MCAP
+    metadata, and received + missed = published."""
+    from vehicle_stack.telemetry.publisher import TelemetryPublisher
+    from vehicle_stack.telemetry.recorder import Recorder
+
+    endpoint = free_tcp_endpoint()
+    pub = TelemetryPublisher("gap", listen=[endpoint], cache_samples=cache, topics=("health",))
+    link = _CuttableLink(int(endpoint.rsplit(":", 1)[1]))
+    out = tmp_path / f"gap-{cache}.mcap"
+    rec = Recorder(out, connect=[link.endpoint], flush_s=0.2)
+    result: dict = {}
+    writer = threading.Thread(target=lambda: result.update(rec.run()))
+    writer.start()
+    try:
+        assert pub.wait_matched(10.0)
+        for i in range(600):
+            if i == 100:
+                link.cut()
+            if i == 300:
+                link.accepting = True  # the recorder's retries get through again
+            pub.publish("health", {"t": i * 0.01, "t_ns": i * 10_000_000, "i": i})
+            time.sleep(0.01)
+        pub.drain()
+        deadline = time.monotonic() + 15.0
+        while rec.received + rec.missed < 600 and time.monotonic() < deadline:
+            time.sleep(0.1)
+    finally:
+        rec.stop()
+        writer.join()
+        pub.close()
+        link.close()
+    with out.open("rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}[METADATA_NAME]
+    print(json.dumps({"cache": cache, "messages": result["messages"], "missed": rec.missed}))
+    assert result["messages"] + result["missed"] == 600
+    assert meta["missed"] == str(result["missed"])
+    assert len(json.loads(meta["gaps"])) == len(result["gaps"])
+    if cache > 1:
+        assert result["missed"] == 0 and result["messages"] == 600
+    else:
+        assert result["missed"] >= 100 and result["gaps"][0]["missed"] >= 1
