@@ -2,10 +2,10 @@
 
 ``vehicle-stack record`` is started before anything listens on its connect endpoint; then
 the live stack (``run_loop`` on a python-can virtual bus fed by a thread at the drive's
-real pace) opens its publisher on that endpoint and controls at once, without waiting for
-the recorder. Zenoh routes the stack to the recorder only seconds later (its connect
-retries); the advanced publishers' cache and the recorder's advanced subscriber (history
-of late publishers) fill that in. Read back with the official ``mcap`` reader."""
+real pace) opens its publisher on that endpoint, waits (bounded) for the recorder as
+``run`` does, and controls. A recorder started after the stack gets the start from the
+advanced publishers' cache. A gap the recorder cannot recover is reported. Read back with
+the official ``mcap`` reader."""
 
 from __future__ import annotations
 
@@ -36,17 +36,27 @@ from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint
 RUN_S = 5.0
 
 
-def _recorder_first(tmp_path: Path, codec: Codec, refs: References, cache: int) -> dict:
+def _recorder_first(
+    tmp_path: Path,
+    codec: Codec,
+    refs: References,
+    cache: int,
+    wait_s: float,
+    recorder_after_s: float = 0.0,
+) -> dict:
+    """``recorder_after_s`` > 0: the recorder is started that long after the stack."""
     endpoint = free_tcp_endpoint()
     out = tmp_path / f"first-{cache}.mcap"
     cmd = [sys.executable, "-m", "vehicle_stack", "record", "--out", str(out)]
-    proc = subprocess.Popen(
-        [*cmd, "--connect", endpoint, "--flush-s", "0.2"], stdout=subprocess.PIPE, text=True
-    )
-    time.sleep(2.0)  # the recorder is up, retrying its connection to the stack
+    cmd += ["--connect", endpoint, "--flush-s", "0.2"]
+    procs: list[subprocess.Popen[str]] = []
+    if recorder_after_s <= 0:
+        procs.append(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True))
+        time.sleep(2.0)  # the recorder is up, retrying its connection to the stack
     config = Config(telemetry=TelemetryConfig(listen=(endpoint,), cache_samples=cache))
     pub = make_publisher(config)
     assert pub is not None
+    waited = pub.wait_subscribers(wait_s)  # as run does before control starts
     pipeline = make_pipeline(config, codec, refs)
     pipeline.publish = pub.publish
     channel = f"vs-first-{cache}"
@@ -55,7 +65,7 @@ def _recorder_first(tmp_path: Path, codec: Codec, refs: References, cache: int) 
     sent: list[can.Message] = []
     stop = threading.Event()
     loop = threading.Thread(target=run_loop, args=(stack_bus, pipeline, stop))
-    loop.start()  # at once: no wait for the recorder
+    loop.start()
     frames = list(read_log(REPLAY_DIR / "paper-sim.log"))
     t0 = frames[0].timestamp
     start = time.perf_counter()
@@ -64,6 +74,8 @@ def _recorder_first(tmp_path: Path, codec: Codec, refs: References, cache: int) 
             rel = f.timestamp - t0
             if rel >= RUN_S:
                 break
+            if not procs and rel >= recorder_after_s:
+                procs.append(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True))
             delay = start + rel - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
@@ -79,6 +91,7 @@ def _recorder_first(tmp_path: Path, codec: Codec, refs: References, cache: int) 
         peer.shutdown()
         pub.drain()
         published = pub.count
+        proc = procs[0]
         deadline = time.monotonic() + 20.0
         while time.monotonic() < deadline:
             stats = [json.loads(d) for d in pub.query(stats_key(proc.pid))]
@@ -97,6 +110,7 @@ def _recorder_first(tmp_path: Path, codec: Codec, refs: References, cache: int) 
         "commands": pipeline.n_commands,
         "recorded_commands": len(recorded),
         "published": published,
+        "waited_s": waited,
         "result": json.loads(stdout.strip().splitlines()[-1]),
         "metadata": meta.get(METADATA_NAME),
     }
@@ -105,24 +119,26 @@ def _recorder_first(tmp_path: Path, codec: Codec, refs: References, cache: int) 
 def test_a_recorder_up_before_the_stack_records_every_command(
     tmp_path: Path, codec: Codec, paper_references: References
 ) -> None:
-    r = _recorder_first(tmp_path, codec, paper_references, cache=2000)
+    r = _recorder_first(tmp_path, codec, paper_references, cache=2000, wait_s=2.0)
     print(json.dumps({k: v for k, v in r.items() if k != "result"}))  # the figures (pytest -s)
     assert r["commands"] >= 20
     assert r["recorded_commands"] == r["commands"]  # zero missing
     assert r["command_frames"] >= r["commands"]
-    assert r["result"]["messages"] == r["published"]
+    assert r["waited_s"] is not None and r["waited_s"] < 2.0
+    assert r["result"]["messages"] == r["published"]  # every topic, not only the commands
     assert r["result"]["missed"] == 0 and r["result"]["gaps"] == []
     assert r["metadata"] == {"missed": "0", "gaps": "[]"}
 
 
-@pytest.mark.parametrize("cache", [0])
-def test_without_the_cache_the_first_seconds_are_lost(
-    tmp_path: Path, codec: Codec, paper_references: References, cache: int
+def test_a_recorder_started_after_the_stack_gets_the_start_from_the_cache(
+    tmp_path: Path, codec: Codec, paper_references: References
 ) -> None:
-    """The failure the cache fixes, measured: plain publishers lose the stack's start."""
-    r = _recorder_first(tmp_path, codec, paper_references, cache=cache)
+    """The stack runs 1.5 s before the recorder is even started (no wait): the advanced
+    publishers' cache and the recorder's history query give it the start."""
+    r = _recorder_first(tmp_path, codec, paper_references, 2000, 0.0, recorder_after_s=1.5)
     print(json.dumps({k: v for k, v in r.items() if k != "result"}))
-    assert r["recorded_commands"] < r["commands"]
+    assert r["recorded_commands"] == r["commands"] >= 20
+    assert r["result"]["messages"] == r["published"]
 
 
 class _CuttableLink:

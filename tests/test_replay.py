@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -294,6 +295,9 @@ def test_entry_points_and_exit_codes(tmp_path: Path) -> None:
         text=True,
         timeout=120,
         check=False,
+        # no warning on stderr; the progress lines (a loaded machine may take > 2 s) are
+        # tested in test_progress.py
+        env={**os.environ, "VEHICLE_STACK_PROGRESS": "0"},
     )
     assert ok.returncode == 0, ok.stderr
     assert ok.stderr == ""

@@ -53,12 +53,17 @@ class TelemetryConfig:
     # samples per topic the publisher keeps for a recorder that joins late (Zenoh's
     # advanced publisher cache; 2000: 20 s of the 100 Hz IMU)
     cache_samples: int = 2000
+    # run: before control starts, wait at most this long for a subscriber (the recorder)
+    # to be routed to every topic (0: no wait)
+    wait_subscribers_s: float = 2.0
 
     def __post_init__(self) -> None:
         if self.queue_size < 1:
             raise ValueError("queue_size must be >= 1")
         if self.cache_samples < 0:
             raise ValueError("cache_samples must be >= 0")
+        if not self.wait_subscribers_s >= 0:
+            raise ValueError("wait_subscribers_s must be >= 0")
         require_positive(self, "flush_s")
         if self.flush_s > 1.0:
             raise ValueError("flush_s must be <= 1 (kill -9 loses at most a second)")

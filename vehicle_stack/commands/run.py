@@ -12,6 +12,7 @@ from vehicle_stack.commands._options import add_stack_inputs
 
 if TYPE_CHECKING:
     from vehicle_stack.commands import Subparsers
+    from vehicle_stack.telemetry.publisher import TelemetryPublisher
 
 # a live run keeps the last this many commands and solve times (memory flat over days;
 # the health message has its own 1 s windows)
@@ -54,9 +55,16 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         Path(args.route) if args.route else None,
         Path(args.plan) if args.plan else None,
     )
-    bus = open_bus_from_args(args)
-    monitor = BusMonitor(link=link_probe(bus))
     publisher = make_publisher(config, Path(args.health_log) if args.health_log else None)
+    if publisher is not None:
+        _wait_for_subscribers(publisher, config.telemetry.wait_subscribers_s)
+    try:
+        bus = open_bus_from_args(args)
+    except BaseException:
+        if publisher is not None:
+            publisher.close(drain=False)
+        raise
+    monitor = BusMonitor(link=link_probe(bus))
     pipeline = build_pipeline(
         config,
         inputs,
@@ -107,3 +115,18 @@ def _status_text(now: dict[str, Any], last: dict[str, Any], dt: float) -> str:
         f"{now['frames']:,} frames in ({rate:,.0f}/s), {now['commands']:,} commands, "
         f"{now['sent']:,} frames sent, telemetry dropped {now['dropped']}, bus {now['bus']}"
     )
+
+
+def _wait_for_subscribers(publisher: TelemetryPublisher, timeout_s: float) -> None:
+    """Bounded: a recorder up before the stack is routed before the first message (else
+    the publishers' cache gives it the start)."""
+    if not publisher.zenoh_on or timeout_s <= 0:
+        return
+    waited = publisher.wait_subscribers(timeout_s)
+    if waited is None:
+        print(
+            f"vehicle-stack: telemetry: no subscriber after {timeout_s:g} s, starting "
+            "(a recorder that joins later gets the cached start)",
+            file=sys.stderr,
+            flush=True,
+        )

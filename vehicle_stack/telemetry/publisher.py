@@ -181,6 +181,19 @@ class TelemetryPublisher:
             for p in self._probes.values()
         )
 
+    @property
+    def zenoh_on(self) -> bool:
+        return self._session is not None
+
+    def wait_subscribers(self, timeout_s: float) -> float | None:
+        """Before control starts: wait at most ``timeout_s`` for a subscriber on every topic
+        (``run``; the recorder up first is then routed before the first message, and the
+        cache is the fallback). Returns the wait in s, None if none came (or no Zenoh)."""
+        if self._session is None or timeout_s <= 0:
+            return None
+        t0 = time.monotonic()
+        return time.monotonic() - t0 if self.wait_matched(timeout_s) else None
+
     def wait_matched(self, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:

@@ -17,6 +17,11 @@ def zenoh_config(listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zen
     conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    # retry a connect endpoint that is not up yet every 1 s at most (Zenoh's default backs
+    # off to 4 s): a recorder started before the stack joins it within about a second
+    conf.insert_json5(
+        "connect/retry", "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}"
+    )
     return conf
 
 
