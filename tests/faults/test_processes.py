@@ -190,8 +190,11 @@ def test_killed_recorder_file_is_readable_and_the_restarted_one_resumes(live_run
     assert {"command", "health", "estimate"} <= topics
     second = list(read_mcap(live_run["second"]))  # finished: the official reader, summary
     assert live_run["recorder_rc"] == 0 and live_run["recorder_json"]["messages"] == len(second)
-    # resumed: the second file starts after the first one's last flush, and ends with the
-    # stack's safe stop
-    assert min(m.log_time for m in second) > max(m.log_time for m in first)
+    # resumed with nothing lost between: the restarted recorder gets the publishers' cache
+    # (telemetry.md#recorder), so its file starts at or before the first one's last flush
+    # and the two together hold every command; it ends with the stack's safe stop
+    assert min(m.log_time for m in second) <= max(m.log_time for m in first)
+    cmd_ns = sorted({m.log_time for m in [*first, *second] if m.topic.endswith("/command")})
+    assert max(b - a for a, b in itertools.pairwise(cmd_ns)) < 0.5e9  # 5 Hz: no gap
     last_cmd = [m for m in second if m.topic.endswith("/command")][-1]
     assert json.loads(last_cmd.data)["mode"] == "SAFE_COAST"
