@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 from vehicle_stack import __version__
+from vehicle_stack.commands._bus import LazyParser
 from vehicle_stack.errors import InputError
 
 DESCRIPTION = (
@@ -66,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="vehicle-stack", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"vehicle-stack {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging on stderr")
-    sub = parser.add_subparsers(dest="command", required=True)
+    # the commands' parsers add some options at their first use (commands/_bus.py)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=LazyParser)
     for name in COMMANDS:
         importlib.import_module(f"vehicle_stack.commands.{name}").add_parser(sub)
     return parser

@@ -28,6 +28,13 @@ def add_parser(subparsers: Subparsers) -> None:
     p.add_argument(
         "--rotate-s", type=positive_float, help="start a new file after this many seconds"
     )
+    p.add_argument(
+        "--status-s",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="a status line on stderr every S seconds (default 10; 0: none)",
+    )
     p.add_argument("--config", help="stack config TOML (the telemetry section)")
     p.add_argument("--json", action="store_true", help="(the exit JSON is always printed)")
     p.set_defaults(func=run, json=True)
@@ -46,4 +53,5 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         args.flush_s if args.flush_s is not None else tel.flush_s,
         args.rotate_mb,
         args.rotate_s,
+        status_s=args.status_s,
     )

@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._bus import add_bus_options, bus_named, open_bus_from_args
 from vehicle_stack.commands._options import add_json, add_stack_inputs
 from vehicle_stack.errors import InputError
 
@@ -16,6 +17,7 @@ if TYPE_CHECKING:
     import can
 
     from vehicle_stack.commands import Subparsers
+    from vehicle_stack.io.progress import Progress
 
 
 def add_replay_options(p: argparse.ArgumentParser) -> None:
@@ -37,8 +39,7 @@ def add_parser(subparsers: Subparsers) -> None:
         action="store_true",
         help="pace the frames at their log times (the stack's own clock)",
     )
-    p.add_argument("--interface", help="send the stack's frames on this python-can interface")
-    p.add_argument("--channel", help="... and channel (vcan0, can0, ...)")
+    add_bus_options(p, "bus arguments (python-can's; none: nothing is sent on any bus)")
     add_json(p)
     p.set_defaults(func=run)
 
@@ -50,6 +51,7 @@ def replay_json(
     progress: Callable[[int], None] | None = None,
     realtime: bool = False,
     bus: can.BusABC | None = None,
+    phase: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     from vehicle_stack.config import load_config
     from vehicle_stack.io.logs import read_log
@@ -74,20 +76,40 @@ def replay_json(
         progress=progress,
         realtime=realtime,
         bus=bus,
+        phase=phase,
     )
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
-    if (args.interface is None) != (args.channel is None):
-        raise InputError("replay: --interface and --channel name a bus together")
-    if args.interface is None:
-        return replay_json(args, Path(args.log), realtime=args.realtime)
-    from vehicle_stack.io.logs import read_log
-    from vehicle_stack.stack.live import open_bus
+def frames_progress(desc: str, log_path: Path) -> Progress:
+    """A progress over the log's frames on stderr (the total from its manifest)."""
+    from vehicle_stack.io.progress import Progress
+    from vehicle_stack.stack.replay import read_manifest
 
-    read_log(Path(args.log))  # a bad log is reported before the bus is opened
-    bus = open_bus(args.interface, args.channel)
+    total = read_manifest(log_path).get("frames")
+    return Progress(desc, total if isinstance(total, int) else None, "frames")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    named = bus_named(args)
+    if named and "interface" not in args:
+        # python-can would take the interface from its config file: a replay sends on a
+        # bus only when the user names one
+        raise InputError("replay: a bus is named with -i/--interface")
+    from vehicle_stack.io.logs import read_log
+
+    log_path = Path(args.log)
+    read_log(log_path)  # a bad log is reported before the bus is opened
+    bus = open_bus_from_args(args) if named else None
     try:
-        return replay_json(args, Path(args.log), realtime=args.realtime, bus=bus)
+        with frames_progress("replay", log_path) as progress:
+            return replay_json(
+                args,
+                log_path,
+                realtime=args.realtime,
+                bus=bus,
+                progress=progress.update_to,
+                phase=progress.phase,
+            )
     finally:
-        bus.shutdown()
+        if bus is not None:
+            bus.shutdown()

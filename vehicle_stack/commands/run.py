@@ -7,10 +7,12 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._bus import add_bus_options, bus_label, open_bus_from_args
 from vehicle_stack.commands._options import add_stack_inputs
 
 if TYPE_CHECKING:
     from vehicle_stack.commands import Subparsers
+    from vehicle_stack.telemetry.publisher import TelemetryPublisher
 
 # a live run keeps the last this many commands and solve times (memory flat over days;
 # the health message has its own 1 s windows)
@@ -19,10 +21,16 @@ LIVE_HISTORY = 1000
 
 def add_parser(subparsers: Subparsers) -> None:
     p = subparsers.add_parser("run", help="live on a CAN bus until SIGINT/SIGTERM")
-    p.add_argument("--interface", required=True, help="python-can interface (socketcan, ...)")
-    p.add_argument("--channel", required=True, help="bus channel (vcan0, can0, ...)")
+    add_bus_options(p, "bus arguments (python-can's: the bus the stack runs on)")
     add_stack_inputs(p, "", " (no route: no commands are computed)")
     p.add_argument("--health-log", metavar="F.jsonl", help="also append the health to a file")
+    p.add_argument(
+        "--status-s",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="a status line on stderr every S seconds (default 10; 0: none)",
+    )
     p.add_argument("--json", action="store_true", help="print a summary JSON on exit")
     p.set_defaults(func=run)
 
@@ -35,8 +43,9 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
 
     from vehicle_stack.can.bus import BusMonitor, link_probe
     from vehicle_stack.config import load_config
+    from vehicle_stack.io.progress import StatusLine
     from vehicle_stack.stack.build import build_pipeline, load_inputs
-    from vehicle_stack.stack.live import bus_health, open_bus, run_loop, stop_on_signals
+    from vehicle_stack.stack.live import bus_health, run_loop, stop_on_signals
     from vehicle_stack.telemetry.publisher import make_publisher
 
     config = load_config(Path(args.config) if args.config else None)
@@ -46,9 +55,16 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         Path(args.route) if args.route else None,
         Path(args.plan) if args.plan else None,
     )
-    bus = open_bus(args.interface, args.channel)
-    monitor = BusMonitor(link=link_probe(bus))
     publisher = make_publisher(config, Path(args.health_log) if args.health_log else None)
+    if publisher is not None:
+        _wait_for_subscribers(publisher, config.telemetry.wait_subscribers_s)
+    try:
+        bus = open_bus_from_args(args)
+    except BaseException:
+        if publisher is not None:
+            publisher.close(drain=False)
+        raise
+    monitor = BusMonitor(link=link_probe(bus))
     pipeline = build_pipeline(
         config,
         inputs,
@@ -58,10 +74,22 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     )
     stop = threading.Event()
     stop_on_signals(stop)
-    print(f"vehicle-stack: running on {args.interface}:{args.channel}", file=sys.stderr, flush=True)
+    print(f"vehicle-stack: running on {bus_label(args)}", file=sys.stderr, flush=True)
+
+    def counts() -> dict[str, Any]:
+        return {
+            "frames": pipeline.frames,
+            "commands": pipeline.n_commands,
+            "sent": monitor.sent,
+            "dropped": publisher.dropped if publisher is not None else 0,
+            "bus": monitor.state,
+        }
+
+    status = StatusLine("run", args.status_s, counts, _status_text).start()
     try:
         stats = run_loop(bus, pipeline, stop, monitor=monitor)
     finally:
+        status.stop()
         bus.shutdown()
         if publisher is not None:
             publisher.close()
@@ -79,3 +107,26 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         file=sys.stderr,
     )
     return summary if args.json else None
+
+
+def _status_text(now: dict[str, Any], last: dict[str, Any], dt: float) -> str:
+    rate = (now["frames"] - last["frames"]) / dt
+    return (
+        f"{now['frames']:,} frames in ({rate:,.0f}/s), {now['commands']:,} commands, "
+        f"{now['sent']:,} frames sent, telemetry dropped {now['dropped']}, bus {now['bus']}"
+    )
+
+
+def _wait_for_subscribers(publisher: TelemetryPublisher, timeout_s: float) -> None:
+    """Bounded: a recorder up before the stack is routed before the first message (else
+    the publishers' cache gives it the start)."""
+    if not publisher.zenoh_on or timeout_s <= 0:
+        return
+    waited = publisher.wait_subscribers(timeout_s)
+    if waited is None:
+        print(
+            f"vehicle-stack: telemetry: no subscriber after {timeout_s:g} s, starting "
+            "(a recorder that joins later gets the cached start)",
+            file=sys.stderr,
+            flush=True,
+        )

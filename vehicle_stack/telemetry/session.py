@@ -46,6 +46,7 @@ class RecordedRun:
             queue_size=config.queue_size,
             key_root=config.key_root,
             lossless=lossless,
+            cache_samples=config.cache_samples,
         )
         cmd = [
             sys.executable,
@@ -60,6 +61,8 @@ class RecordedRun:
             config.recorder_key,
             "--flush-s",
             str(flush_s if flush_s is not None else config.flush_s),
+            "--status-s",
+            "0",  # the run's own progress says it all
         ]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
         if not self.publisher.wait_matched(START_TIMEOUT_S):
@@ -107,6 +110,7 @@ class RecordedRun:
             "published": published,
             "publish_dropped": dropped,
             "recorder_dropped": result["dropped"],
+            "recorder_missed": result.get("missed", 0),
             "topics": result["topics"],
             "bytes": self.out.stat().st_size,
         }
