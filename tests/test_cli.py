@@ -14,7 +14,7 @@ import pytest
 from vehicle_stack.cli import main
 
 COMMANDS = ("demo", "simulate", "replay", "run", "record", "report", "map", "calibrate-bias")
-COMMANDS += ("plan", "experiment", "bench")
+COMMANDS += ("plan", "experiment", "bench", "fleet")
 HEAVY = ("scipy", "matplotlib", "zenoh", "mcap", "numpy", "can", "cantools", "osqp", "tqdm")
 
 

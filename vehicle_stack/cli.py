@@ -2,7 +2,8 @@
 
 Every command that computes something takes ``--json`` and then prints exactly one JSON
 object on stdout; logs go to stderr. Exit code 0 on success, 2 on bad input with a
-one-line reason on stderr.
+one-line reason on stderr. A command's JSON may carry ``exit_code`` (``fleet``: some
+drives failed, a regression): the process exits with it after printing the JSON.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ COMMANDS = (
     "plan",
     "experiment",
     "bench",
+    "fleet",
 )
 
 
@@ -67,9 +69,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
-    if result is not None:
-        _print_result(result, getattr(args, "json", False))
-    return 0
+    if result is None:
+        return 0
+    _print_result(result, getattr(args, "json", False))
+    return int(result.get("exit_code", 0))
 
 
 if __name__ == "__main__":
