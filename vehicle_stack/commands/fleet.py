@@ -71,7 +71,7 @@ def fleet_json(
 ) -> dict[str, Any]:
     from vehicle_stack.fleet.regression import compare, diff_table
     from vehicle_stack.fleet.report import write_report
-    from vehicle_stack.fleet.runner import run_fleet
+    from vehicle_stack.fleet.runner import FleetRun, run_fleet
     from vehicle_stack.fleet.table import normalize, outcome_row, read_table, write_table
     from vehicle_stack.fleet.task import Outcome
 
@@ -81,14 +81,17 @@ def fleet_json(
         raise InputError("fleet: --timeout-s must be > 0")
     base_rows = read_table(baseline) if baseline is not None and not update_baseline else None
     out.mkdir(parents=True, exist_ok=True)
-    bar = _progress_bar(len(drives))
+    bars: list[Any] = []  # the progress bar, once the cluster is up
     failed = 0
+
+    def on_start(run: FleetRun) -> None:
+        bars.append(_progress_bar(len(drives)))
 
     def on_outcome(outcome: Outcome) -> None:
         nonlocal failed
         failed += not outcome.ok
-        bar.set_postfix(failed=failed, refresh=False)
-        bar.update(1)
+        bars[0].set_postfix(failed=failed, refresh=False)
+        bars[0].update(1)
 
     try:
         run = run_fleet(
@@ -99,9 +102,11 @@ def fleet_json(
             record=args.record,
             timeout_s=args.timeout_s,
             on_outcome=on_outcome,
+            on_start=on_start,
         )
     finally:
-        bar.close()
+        for bar in bars:
+            bar.close()
     rows = normalize(outcome_row(o) for o in run.outcomes)
     result: dict[str, Any] = {
         "drives": len(drives),

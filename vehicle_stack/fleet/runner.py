@@ -17,7 +17,7 @@ from vehicle_stack.fleet.drives import Drive
 from vehicle_stack.fleet.task import Outcome, replay_drive
 
 WINDOW_PER_THREAD = 2  # tasks in flight per worker thread: one running, one queued
-CONNECT_TIMEOUT_S = 10.0
+CONNECT_TIMEOUT_S = 5.0
 HANG_GRACE_S = 30.0  # past the task-side deadline, the client cancels the future itself
 RETRIES = 2
 
@@ -68,8 +68,10 @@ def run_fleet(
     timeout_s: float | None = None,
     retries: int = RETRIES,
     on_outcome: Callable[[Outcome], None] | None = None,
+    on_start: Callable[[FleetRun], None] | None = None,
 ) -> FleetRun:
-    """Every drive replayed once; outcomes in the order they finished."""
+    """Every drive replayed once; outcomes in the order they finished. ``on_start`` is
+    called once the cluster is up, ``on_outcome`` as each drive finishes."""
     from distributed import wait
 
     run = FleetRun()
@@ -79,6 +81,8 @@ def run_fleet(
         run.scheduler = str(client.scheduler.address)
         threads = max(1, sum(client.nthreads().values()))
         run.workers = len(client.nthreads())
+        if on_start is not None:
+            on_start(run)
         queue = list(drives)[::-1]
         pending: dict[Any, tuple[Drive, float]] = {}
         backstop = None if timeout_s is None else WINDOW_PER_THREAD * timeout_s + HANG_GRACE_S

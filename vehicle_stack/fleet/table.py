@@ -95,7 +95,8 @@ def read_table(path: Path) -> list[dict[str, Any]]:
 
     try:
         csv_file = path.suffix.lower() == ".csv"
-        table = pacsv.read_csv(path) if csv_file else pq.read_table(path)
+        nulls = pacsv.ConvertOptions(strings_can_be_null=True)  # as written: "" is None
+        table = pacsv.read_csv(path, convert_options=nulls) if csv_file else pq.read_table(path)
     except (OSError, pa.ArrowInvalid) as exc:
         raise InputError(f"{path}: unreadable table: {exc}") from None
     rows: list[dict[str, Any]] = table.to_pylist()
