@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from vehicle_stack.fleet.table import VOLATILE
+from vehicle_stack.fleet.table import COUNT_PREFIXES, VOLATILE
 
 EXACT = "exact"
 IGNORE = "ignore"
@@ -77,6 +77,14 @@ def _differs(column: str, old: Any, new: Any) -> bool:
     return bool(old != new)
 
 
+def _get(row: dict[str, Any], column: str) -> Any:
+    """A count a replayed drive's table lacks (no such reason in that run) is 0."""
+    value = row.get(column)
+    if value is None and row.get("ok") and column.startswith(COUNT_PREFIXES):
+        return 0
+    return value
+
+
 def compare(baseline: Sequence[dict[str, Any]], now: Sequence[dict[str, Any]]) -> list[Difference]:
     """Every difference beyond tolerance; a baseline drive missing now is one
     (field ``drive``); a drive new since the baseline is not (nothing to compare)."""
@@ -89,8 +97,9 @@ def compare(baseline: Sequence[dict[str, Any]], now: Sequence[dict[str, Any]]) -
             diffs.append(Difference(name, "drive", name, None))
             continue
         for column in sorted(set(old) | set(new)):
-            if _differs(column, old.get(column), new.get(column)):
-                diffs.append(Difference(name, column, old.get(column), new.get(column)))
+            before, after = _get(old, column), _get(new, column)
+            if _differs(column, before, after):
+                diffs.append(Difference(name, column, before, after))
     return diffs
 
 
