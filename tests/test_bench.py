@@ -54,12 +54,13 @@ def test_quick_bench_of_the_offline_figures(tmp_path: Path) -> None:
 @pytest.mark.skipif(not LONG, reason="VEHICLE_STACK_LONG_TESTS=1: the whole quick suite")
 def test_quick_bench_of_every_figure(tmp_path: Path) -> None:
     result = run_bench(tmp_path, None)
-    check(result, ["decode", "ekf", "mpc", "dp_plan", "replay", "live_loop", "telemetry"])
+    check(result, ["decode", "ekf", "mpc", "dp_plan", "replay", "live_loop", "telemetry", "fleet"])
     fig = result["figures"]
     assert abs(fig["dp_plan"]["numpy_plain_cost_rel_diff"]) < 1e-6
     assert fig["telemetry"]["burst"]["lossless"]
     assert fig["replay"]["stack"]["recorded_in_mcap"] == fig["replay"]["stack"]["recorded"]
     assert fig["live_loop"]["full_load"]["processed"] > 0
+    assert fig["fleet"]["same_hashes_1_and_2_workers"]
 
 
 def test_unknown_figure_is_a_clear_error(tmp_path: Path) -> None:

@@ -47,26 +47,21 @@ def replay_json(
     realtime: bool = False,
     bus: can.BusABC | None = None,
 ) -> dict[str, Any]:
-    from vehicle_stack.config import load_config
-    from vehicle_stack.io.logs import read_log
-    from vehicle_stack.stack.replay import resolve_inputs, run_replay
+    from vehicle_stack.stack.replay import replay_log
 
-    read_log(log_path)  # a missing or empty log is reported before anything else
-    config = load_config(Path(args.config) if args.config else None)
-    inputs = resolve_inputs(
+    def path(value: str | None) -> Path | None:
+        return Path(value) if value else None
+
+    return replay_log(
         log_path,
-        config,
+        config_path=path(args.config),
         profile=args.profile,
-        map_path=Path(args.map) if args.map else None,
-        route_path=Path(args.route) if args.route else None,
-        plan_path=Path(args.plan) if args.plan else None,
-    )
-    return run_replay(
-        inputs,
-        config,
-        out_log=Path(args.out_log) if args.out_log else None,
+        map_path=path(args.map),
+        route_path=path(args.route),
+        plan_path=path(args.plan),
+        out_log=path(args.out_log),
         skip_bad=args.skip_bad,
-        record=record or (Path(args.record) if getattr(args, "record", None) else None),
+        record=record or path(getattr(args, "record", None)),
         progress=progress,
         realtime=realtime,
         bus=bus,

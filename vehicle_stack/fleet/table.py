@@ -11,7 +11,8 @@ from typing import Any
 from vehicle_stack.errors import InputError
 from vehicle_stack.fleet.task import Outcome
 
-META = ("drive", "log", "ok", "error", "worker", "task_wall_s", "worker_rss_mb")
+META: tuple[str, ...] = ("drive", "log", "ok", "error", "worker", "task_wall_s")
+META += ("worker_rss_mb", "started_unix", "finished_unix")
 # count maps of the replay JSON: a reason a drive does not have is 0 there, not unknown
 COUNT_PREFIXES = (
     "frames_rejected.",
@@ -28,6 +29,8 @@ VOLATILE = (
     "worker",
     "task_wall_s",
     "worker_rss_mb",
+    "started_unix",
+    "finished_unix",
     "wall_s",
     "realtime_factor",
     "control.solve_us_p50",

@@ -1,10 +1,9 @@
-"""The per-drive task: the same function as ``vehicle-stack replay`` (``replay_json``), its
+"""The per-drive task: the same function as ``vehicle-stack replay`` (``replay_log``), its
 JSON written to ``OUT/drives/NAME/replay.json`` (with ``record``, its MCAP beside it), and
 an outcome the table makes one row of. Runs on a Dask worker or in-process alike."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import resource
@@ -35,6 +34,8 @@ class Outcome:
     task_wall_s: float
     worker_rss_mb: float  # the worker's resident memory after the task
     replay: dict[str, Any] | None
+    started_unix: float = 0.0  # when the task began and ended on its worker (epoch s)
+    finished_unix: float = 0.0
 
 
 def worker_id() -> str:
@@ -72,21 +73,11 @@ def replay_drive(
     A bad log or input (InputError) and a replay past ``timeout_s`` (checked every
     PROGRESS_EVERY frames) fail this drive's outcome with a one-line reason; anything
     else raises, for Dask to retry."""
-    from vehicle_stack.commands.replay import replay_json
+    from vehicle_stack.stack.replay import replay_log
 
-    t0 = time.perf_counter()
+    t0, started = time.perf_counter(), time.time()
     folder = drive_dir(out, drive.name)
     folder.mkdir(parents=True, exist_ok=True)
-    args = argparse.Namespace(
-        profile=drive.profile,
-        map=str(drive.map) if drive.map else None,
-        route=str(drive.route) if drive.route else None,
-        plan=str(drive.plan) if drive.plan else None,
-        config=str(drive.config) if drive.config else None,
-        out_log=None,
-        skip_bad=False,
-        record=None,
-    )
 
     def deadline(frames: int) -> None:
         if timeout_s is not None and time.perf_counter() - t0 > timeout_s:
@@ -95,9 +86,13 @@ def replay_drive(
     result: dict[str, Any] | None = None
     error: str | None = None
     try:
-        result = replay_json(
-            args,
+        result = replay_log(
             drive.log,
+            config_path=drive.config,
+            profile=drive.profile,
+            map_path=drive.map,
+            route_path=drive.route,
+            plan_path=drive.plan,
             record=folder / "replay.mcap" if record else None,
             progress=deadline if timeout_s is not None else None,
         )
@@ -114,4 +109,6 @@ def replay_drive(
         task_wall_s=time.perf_counter() - t0,
         worker_rss_mb=rss_mb(),
         replay=result,
+        started_unix=started,
+        finished_unix=time.time(),
     )

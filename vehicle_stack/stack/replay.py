@@ -15,7 +15,7 @@ import can
 import numpy as np
 
 from vehicle_stack.can.bus import BusMonitor, link_probe, send_frames
-from vehicle_stack.config import Config
+from vehicle_stack.config import Config, load_config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.io.logs import log_stem, read_log, write_log
@@ -249,3 +249,35 @@ def run_replay(
         result["mcap"] = mcap.pop("path")
         result["recording"] = mcap
     return result
+
+
+def replay_log(
+    log: Path,
+    config_path: Path | None = None,
+    profile: str | None = None,
+    map_path: Path | None = None,
+    route_path: Path | None = None,
+    plan_path: Path | None = None,
+    out_log: Path | None = None,
+    skip_bad: bool = False,
+    record: Path | None = None,
+    progress: Callable[[int], None] | None = None,
+    realtime: bool = False,
+    bus: can.BusABC | None = None,
+) -> dict[str, Any]:
+    """``vehicle-stack replay LOG``: the config, the inputs (options, then the log's
+    manifest) and ``run_replay``; the one function behind ``replay``, ``demo`` and each
+    task of ``fleet replay``."""
+    read_log(log)  # a missing or empty log is reported before anything else
+    config = load_config(config_path)
+    inputs = resolve_inputs(log, config, profile, map_path, route_path, plan_path)
+    return run_replay(
+        inputs,
+        config,
+        out_log=out_log,
+        skip_bad=skip_bad,
+        record=record,
+        progress=progress,
+        realtime=realtime,
+        bus=bus,
+    )
