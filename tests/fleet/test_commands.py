@@ -94,3 +94,26 @@ def test_baseline_set_then_no_regression(tmp_path: Path) -> None:
     )
     assert again.rc == 0, again.err
     assert again.json()["regressions"] == []
+
+
+def test_record_writes_each_drives_mcap(fleet_drives: FleetDrives, tmp_path: Path) -> None:
+    from vehicle_stack.telemetry.recorder import read_mcap
+
+    run = run_cli(
+        [
+            "fleet",
+            "replay",
+            str(fleet_drives.folder / "a.log"),
+            "--out",
+            str(tmp_path),
+            "--workers",
+            "1",
+            "--record",
+            "--json",
+        ]
+    )
+    assert run.rc == 0, run.err
+    written = json.loads((tmp_path / "drives" / "a" / "replay.json").read_text())
+    assert written["mcap"] == str(tmp_path / "drives" / "a" / "replay.mcap")
+    assert written["commands_sha256"] == fleet_drives.single["a"]["commands_sha256"]
+    assert len(list(read_mcap(Path(written["mcap"])))) == written["recording"]["messages"] > 0
