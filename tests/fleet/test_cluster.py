@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import run_cli
-from tests.fleet.conftest import FleetRunResult
+from tests.fleet.conftest import FleetDrives, FleetRunResult
 from tests.fleet.test_runner import free_port
 from vehicle_stack.fleet.table import read_table, stable
 
@@ -123,3 +123,27 @@ def test_a_worker_killed_mid_task_is_rerun_and_the_table_unchanged(
     survivors = [p for p in cluster.workers if p.poll() is None]
     assert len(survivors) == 1
     assert long_row["worker"].endswith(f":{survivors[0].pid}")
+
+
+def test_a_scheduler_without_workers_is_exit_2_one_line(
+    fleet_drives: FleetDrives, tmp_path: Path
+) -> None:
+    from distributed import Client
+
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    cmd = [str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"]
+    scheduler = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        with Client(address, timeout=START_TIMEOUT_S):
+            pass
+        fleet = [sys.executable, "-m", "vehicle_stack", "fleet", "replay"]
+        fleet += [str(fleet_drives.folder), "--out", str(tmp_path), "--scheduler", address]
+        proc = subprocess.run(fleet, capture_output=True, text=True, timeout=120)
+    finally:
+        scheduler.terminate()
+        scheduler.wait(timeout=20)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"vehicle-stack: fleet: scheduler {address} has no workers after 5 s"
+    ]

@@ -40,10 +40,18 @@ def open_client(workers: int, scheduler: str | None) -> Any:
         logging.getLogger(name).setLevel(logging.ERROR)
     if scheduler is not None:
         try:
-            return Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
         except (OSError, TimeoutError, ValueError) as exc:
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise InputError(f"fleet: scheduler {scheduler} unreachable: {reason}") from None
+        try:
+            client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+        except TimeoutError:
+            client.close()
+            raise InputError(
+                f"fleet: scheduler {scheduler} has no workers after {CONNECT_TIMEOUT_S:g} s"
+            ) from None
+        return client
     cluster = LocalCluster(
         n_workers=workers,
         threads_per_worker=1,
@@ -115,9 +123,11 @@ def run_fleet(
                     d, _ = pending.pop(fut)
                     if fut.status == "finished":
                         finish(fut.result())
-                    else:
+                    elif fut.status == "error":
                         exc = fut.exception()
                         finish(_failed(d, f"{type(exc).__name__}: {exc}".splitlines()[0]))
+                    else:  # cancelled or lost by the scheduler
+                        finish(_failed(d, f"task {fut.status}"))
                 if backstop is not None:
                     now = time.monotonic()
                     for fut, (d, started) in list(pending.items()):

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from vehicle_stack.errors import InputError
+from vehicle_stack.fleet.drives import Drive
 
 PROGRESS_EVERY = 10_000  # frames between replay_json's progress calls (the deadline check)
 
@@ -66,9 +67,9 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
 
 
 def replay_drive(
-    drive: Any, out: Path, record: bool = False, timeout_s: float | None = None
+    drive: Drive, out: Path, record: bool = False, timeout_s: float | None = None
 ) -> Outcome:
-    """Replay one drive (a ``drives.Drive``) as ``vehicle-stack replay`` does.
+    """Replay one drive as ``vehicle-stack replay`` does.
 
     A bad log or input (InputError) and a replay past ``timeout_s`` (checked every
     PROGRESS_EVERY frames) fail this drive's outcome with a one-line reason; anything
