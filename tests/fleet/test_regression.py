@@ -3,6 +3,7 @@ its diff table (drive, field, baseline, now)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -72,3 +73,26 @@ def test_a_regression_exits_1_with_its_diff_table(
     assert update.json()["baseline_written"] == str(new)
     assert compare(read_table(new), read_table(Path(run.json()["table"]))) == []
     assert compare(read_table(new.with_suffix(".csv")), rows) == []
+
+
+def test_a_reference_column_checks_commands_against_a_reference_replay(
+    fleet_drives: FleetDrives, tmp_path: Path
+) -> None:
+    ref_a = tmp_path / "a.replay.json"
+    ref_a.write_text(json.dumps(fleet_drives.single["a"]))
+    listing = tmp_path / "drives.csv"
+    short = fleet_drives.folder
+    # b's reference is a's replay: its commands differ
+    listing.write_text(f"log,reference\n{short / 'a.log'},{ref_a}\n{short / 'b.log'},{ref_a}\n")
+    run = run_cli(
+        ["fleet", "replay", str(listing), "--out", str(tmp_path / "o"), "--workers", "1", "--json"]
+    )
+    assert run.rc == 1, run.err
+    assert run.json()["regressions"] == [
+        {
+            "drive": "b",
+            "field": "reference.commands_sha256",
+            "baseline": fleet_drives.single["a"]["commands_sha256"],
+            "now": fleet_drives.single["b"]["commands_sha256"],
+        }
+    ]

@@ -69,7 +69,7 @@ def fleet_json(
     baseline: Path | None,
     update_baseline: bool,
 ) -> dict[str, Any]:
-    from vehicle_stack.fleet.regression import compare, diff_table
+    from vehicle_stack.fleet.regression import compare, diff_table, reference_diffs
     from vehicle_stack.fleet.report import write_report
     from vehicle_stack.fleet.runner import FleetRun, run_fleet
     from vehicle_stack.fleet.table import normalize, outcome_row, read_table, write_table
@@ -122,9 +122,12 @@ def fleet_json(
         result["table"], result["csv"] = str(parquet), str(csv_path)
         result["report"] = str(write_report(rows, out / "fleet.png"))
     exit_code = 0
-    if base_rows is not None and not run.interrupted:
-        diffs = compare(base_rows, rows)
-        result["baseline"] = str(baseline)
+    references = {d.name: d.reference for d in drives if d.reference is not None}
+    if (base_rows is not None or references) and not run.interrupted:
+        diffs = compare(base_rows, rows) if base_rows is not None else []
+        diffs += reference_diffs(references, rows)
+        if base_rows is not None:
+            result["baseline"] = str(baseline)
         result["regressions"] = [d.__dict__ for d in diffs]
         if diffs:
             print(diff_table(diffs), file=sys.stderr)

@@ -21,11 +21,14 @@ anything else numeric              1e-9 relative           new figures: near-exa
 from __future__ import annotations
 
 import fnmatch
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+from vehicle_stack.errors import InputError
 from vehicle_stack.fleet.table import COUNT_PREFIXES, VOLATILE
 
 EXACT = "exact"
@@ -100,6 +103,26 @@ def compare(baseline: Sequence[dict[str, Any]], now: Sequence[dict[str, Any]]) -
             before, after = _get(old, column), _get(new, column)
             if _differs(column, before, after):
                 diffs.append(Difference(name, column, before, after))
+    return diffs
+
+
+def reference_diffs(
+    references: dict[str, Path], rows: Sequence[dict[str, Any]]
+) -> list[Difference]:
+    """Drives whose CSV row names a ``reference`` (a ``replay --json`` output, e.g. of a
+    pinned commit): its ``commands_sha256`` must be the drive's now (field
+    ``reference.commands_sha256``); an unreadable reference is InputError."""
+    by_name = {str(r["drive"]): r for r in rows}
+    diffs = []
+    for name, path in sorted(references.items()):
+        try:
+            expected = json.loads(path.read_text()).get("commands_sha256")
+        except (OSError, json.JSONDecodeError, AttributeError) as exc:
+            raise InputError(f"{path}: unreadable reference replay JSON: {exc}") from None
+        row = by_name.get(name)
+        now = row.get("commands_sha256") if row is not None else None
+        if now != expected:
+            diffs.append(Difference(name, "reference.commands_sha256", expected, now))
     return diffs
 
 
