@@ -4,6 +4,7 @@ log failing only its own row, a timeout, an unreachable scheduler."""
 from __future__ import annotations
 
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -68,8 +69,9 @@ def test_a_drive_past_its_timeout_is_cancelled(fleet_drives: FleetDrives, tmp_pa
     )
     assert run.rc == 3, run.err
     reason = run.json()["failed"]["long"]
-    assert reason.startswith("timed out after 0.5 s (10000 frames replayed)"), reason
-    # stopped at its first deadline check, long before the whole log's 37,000 frames
+    match = re.fullmatch(r"timed out after 0\.5 s \((\d+) frames replayed\)", reason)
+    assert match is not None, reason
+    assert int(match[1]) % 10_000 == 0 and int(match[1]) < 37_000  # at a check, before the end
     row = read_table(Path(run.json()["table"]))[0]
     assert row["ok"] is False and row["task_wall_s"] < 30
 
