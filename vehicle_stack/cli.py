@@ -3,6 +3,8 @@
 Every command that computes something takes ``--json`` and then prints exactly one JSON
 object on stdout; logs go to stderr. Exit code 0 on success, 1 when an experiment's
 acceptance check fails, 2 on bad input or a usage error with a one-line reason on stderr.
+A command's JSON may carry ``exit_code`` (``fleet``: 3 some drives failed, 1 a
+regression, 130 interrupted): the process exits with it after printing the JSON.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ COMMANDS = (
     "plan",
     "experiment",
     "bench",
+    "fleet",
 )
 
 
@@ -102,9 +105,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    code: int = getattr(args, "exit_code", 0)  # experiment: 1 when a check failed
     if result is not None:
         _print_result(result, getattr(args, "json", False))
-    code: int = getattr(args, "exit_code", 0)  # experiment: 1 when a check failed
+        code = int(result.get("exit_code", code))  # fleet: failed drives, a regression
     return code
 
 
