@@ -13,13 +13,12 @@ import argparse
 import importlib
 import json
 import logging
-import re
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any, NoReturn
+from typing import Any
 
 from vehicle_stack import __version__
-from vehicle_stack.commands._bus import LazyParser
+from vehicle_stack.commands._parser import LazyParser, Parser
 from vehicle_stack.errors import InputError
 
 DESCRIPTION = (
@@ -44,26 +43,6 @@ COMMANDS = (
     "bench",
     "fleet",
 )
-
-
-class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (exit 2); an unknown command is named with the list of
-    commands. An option's value out of its range (``commands/_options.py``) is bad input,
-    an :class:`InputError` naming the option, ``vehicle-stack: --gamma must be >= 0, got
-    -1``: ``main`` returns 2 as for any bad input."""
-
-    def error(self, message: str) -> NoReturn:
-        choice = re.match(
-            r"argument command: invalid choice: '?([^' ]*)'? \(choose from (.*)\)", message
-        )
-        if choice:
-            names = choice.group(2).replace("'", "")
-            message = f"unknown command {choice.group(1)!r} (commands: {names})"
-        else:
-            option = re.match(r"argument ([^:]+): (must .*)", message)
-            if option:
-                raise InputError(f"{option.group(1).split('/')[-1]} {option.group(2)}")
-        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:

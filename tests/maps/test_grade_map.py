@@ -15,16 +15,14 @@ from vehicle_stack.cli import main
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.map_files import load_grade_map, save_grade_map
 from vehicle_stack.maps.builder import (
-    EARTH_RADIUS_M,
-    MAX_ABS_GRADE,
     build_map,
     build_map_report,
-    geodesic_m,
-    haversine_m,
     map_from_altitude,
     map_from_track,
 )
+from vehicle_stack.maps.geodesy import EARTH_RADIUS_M, geodesic_m, haversine_m
 from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.maps.repairs import MAX_ABS_GRADE
 from vehicle_stack.maps.tracks import load_track
 
 SHARED_DATA = Path(__file__).resolve().parents[3] / "shared" / "data"

@@ -14,42 +14,15 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
-from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._parser import LazyParser
 from vehicle_stack.errors import InputError
 
 if TYPE_CHECKING:
     import can
 
 BUS_OPTIONS = ("interface", "channel", "bitrate", "fd", "data_bitrate", "timing", "bus_kwargs")
-
-
-class LazyParser(argparse.ArgumentParser):
-    """An ArgumentParser that runs its ``deferred`` functions (each adds options) before
-    its first parse or help. The subcommands' parser class (``cli.build_parser``)."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.deferred: list[Callable[[argparse.ArgumentParser], None]] = []
-
-    def _realize(self) -> None:
-        while self.deferred:
-            self.deferred.pop(0)(self)
-
-    def parse_known_args(  # type: ignore[override]
-        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
-    ) -> tuple[argparse.Namespace, list[str]]:
-        self._realize()
-        return super().parse_known_args(args, namespace)
-
-    def format_help(self) -> str:
-        self._realize()
-        return super().format_help()
-
-    def format_usage(self) -> str:
-        self._realize()
-        return super().format_usage()
 
 
 def add_bus_options(p: argparse.ArgumentParser, group_title: str = "bus arguments") -> None:

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vehicle_stack.commands._options import add_json, positive_float, positive_int
 from vehicle_stack.errors import InputError
 
 if TYPE_CHECKING:
@@ -26,11 +27,13 @@ EXIT_INTERRUPTED = 130
 
 def _add_cluster_options(p: argparse.ArgumentParser) -> None:
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, help="LocalCluster processes (2)")
+    where.add_argument("--workers", type=positive_int, default=2, help="LocalCluster processes (2)")
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing cluster")
     p.add_argument("--record", action="store_true", help="each drive's MCAP too")
-    p.add_argument("--timeout-s", type=float, help="a drive's replay is cancelled after this")
-    p.add_argument("--json", action="store_true")
+    p.add_argument(
+        "--timeout-s", type=positive_float, help="a drive's replay is cancelled after this"
+    )
+    add_json(p)
 
 
 def add_parser(subparsers: Subparsers) -> None:
@@ -48,8 +51,10 @@ def add_parser(subparsers: Subparsers) -> None:
     )
     r.set_defaults(func=run_replay)
     b = sub.add_parser("baseline-set", help="bundled + N seeded simulated drives, replayed")
-    b.add_argument("dir")
-    b.add_argument("--drives", type=int, required=True, help="simulated drives (seeds 1..N)")
+    b.add_argument("dir", help="output DIR: the drives, their replays, baseline.parquet")
+    b.add_argument(
+        "--drives", type=positive_int, required=True, help="simulated drives (seeds 1..N)"
+    )
     b.add_argument("--scenario", default="paper-sim", help="of the simulated drives")
     b.add_argument("--no-bundled", action="store_true", help="without the drives in replay/")
     _add_cluster_options(b)
