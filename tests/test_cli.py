@@ -14,7 +14,17 @@ import pytest
 
 from vehicle_stack.cli import main
 
-COMMANDS = ("demo", "simulate", "replay", "run", "record", "report", "map", "calibrate-bias")
+COMMANDS = (
+    "demo",
+    "simulate",
+    "replay",
+    "run",
+    "play",
+    "record",
+    "report",
+    "map",
+    "calibrate-bias",
+)
 COMMANDS += ("plan", "experiment", "bench", "fleet")
 HEAVY = ("scipy", "matplotlib", "zenoh", "mcap", "numpy", "can", "cantools", "osqp", "tqdm")
 
@@ -32,7 +42,7 @@ def test_help_lists_every_command_in_order(capsys: pytest.CaptureFixture[str]) -
     assert "{" + ",".join(COMMANDS) + "}" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("command", [*COMMANDS[:6], "map build", *COMMANDS[7:]])
+@pytest.mark.parametrize("command", ["map build" if c == "map" else c for c in COMMANDS])
 def test_every_command_has_help(command: str, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         main([*command.split(), "--help"])

@@ -35,6 +35,7 @@ COMMANDS = (
     "simulate",
     "replay",
     "run",
+    "play",
     "record",
     "report",
     "map",
