@@ -142,6 +142,61 @@ def controller_position(source: str, truth: _TruthClock, offset_m: float) -> Pos
     return position
 
 
+class SensorFrames:
+    """The sensor frames of each plant step, encoded as ``simulate`` encodes them (the
+    closed loop here, and the vehicle on a bus, ``sim/vehicle.py``). Noise is drawn sample
+    by sample from generators seeded by the scenario's seed, one per stream."""
+
+    def __init__(self, scenario: Scenario, codec: Codec, inject: FaultInjector) -> None:
+        m = scenario.sensors
+        self.m, self.codec, self.inject = m, codec, inject
+        self.rng_imu = np.random.default_rng([scenario.seed, 0xC105ED, 1])
+        self.rng_wheel = np.random.default_rng([scenario.seed, 0xC105ED, 2])
+        self.rng_jitter = np.random.default_rng([scenario.seed, 0xC105ED, 3])
+        self.imu_every = steps_per_sample(m.imu_rate_hz)
+        self.wheel_every = steps_per_sample(m.wheel_rate_hz)
+        self.ref_every = steps_per_sample(m.ref_rate_hz)
+        self.start = scenario.start_time
+        self.counters = [0, 0, 0]
+
+    def stamp(self, t: float, latency: float) -> float:
+        jitter = self.m.timestamp_jitter_s
+        j = 0.0
+        if jitter > 0.0:
+            j = float(np.clip(self.rng_jitter.normal(0.0, jitter), -3 * jitter, 3 * jitter))
+        return round((self.start + t + latency + j) * 1e6) / 1e6
+
+    def step(
+        self, kk: int, t_end: float, s: float, v: float, a: float, g: float, u: float
+    ) -> list[can.Message]:
+        """The frames due after plant step ``kk`` (1-based) that ended at ``t_end`` with
+        the state s, v, the mean acceleration a, grade g and force u over it: in bus
+        order, after the fault injector."""
+        m, codec, inject, counters = self.m, self.codec, self.inject, self.counters
+        step_frames: list[tuple[float, int, Delivery]] = []
+        if kk % self.imu_every == 0:
+            a_s = accelerometer(m, np.array([t_end]), np.array([a]), np.array([g]), self.rng_imu)
+            ts_f = self.stamp(t_end, bus.IMU.latency_s)
+            vals = bus.imu_signals(inject.accel(t_end, float(a_s[0])))
+            frame = codec.frame(bus.IMU.message, vals, counters[0], ts_f)
+            step_frames.append((ts_f, bus.IMU.order, Delivery("imu", frame)))
+            counters[0] += 1
+        if kk % self.wheel_every == 0:
+            w = inject.wheels(t_end, wheel_speeds(m, np.array([v]), self.rng_wheel)[0], u)
+            ts_f = self.stamp(t_end, bus.WHEELS.latency_s)
+            vals = bus.wheel_signals(float(x) for x in w)
+            frame = codec.frame(bus.WHEELS.message, vals, counters[1], ts_f)
+            step_frames.append((ts_f, bus.WHEELS.order, Delivery("wheel", frame)))
+            counters[1] += 1
+        if kk % self.ref_every == 0:
+            ts_f = self.stamp(t_end, bus.REFERENCE.latency_s)
+            vals = bus.reference_signals(s, v)
+            frame = codec.frame(bus.REFERENCE.message, vals, counters[2], ts_f)
+            step_frames.append((ts_f, bus.REFERENCE.order, Delivery("ref", frame)))
+            counters[2] += 1
+        return inject.frames(t_end, self.start + t_end, bus.in_bus_order(step_frames))
+
+
 @dataclass
 class ClosedLoopRun:
     frames: list[can.Message]
@@ -223,22 +278,8 @@ def run_closed_loop(
     cmd_checks = RxChecks()
 
     grade_at = grade_lookup(scenario.road)
-
-    m = scenario.sensors
-    rng_imu = np.random.default_rng([scenario.seed, 0xC105ED, 1])
-    rng_wheel = np.random.default_rng([scenario.seed, 0xC105ED, 2])
-    rng_jitter = np.random.default_rng([scenario.seed, 0xC105ED, 3])
-    imu_every = steps_per_sample(m.imu_rate_hz)
-    wheel_every = steps_per_sample(m.wheel_rate_hz)
-    ref_every = steps_per_sample(m.ref_rate_hz)
-    jitter = m.timestamp_jitter_s
+    sensors = SensorFrames(scenario, codec, inject)
     start = scenario.start_time
-
-    def stamp(t: float, latency: float) -> float:
-        j = 0.0
-        if jitter > 0.0:
-            j = float(np.clip(rng_jitter.normal(0.0, jitter), -3 * jitter, 3 * jitter))
-        return round((start + t + latency + j) * 1e6) / 1e6
 
     limit = max_duration_s
     if limit is None:
@@ -252,7 +293,6 @@ def run_closed_loop(
     ts_l, ss, vs, us = [], [], [], []
     commands: list[tuple[float, float, CommandMode]] = []
     rejected: Counter[str] = Counter()
-    counters = [0, 0, 0]
     linger: int | None = None
     standing_since: float | None = None
     t0_abs: float | None = None
@@ -272,29 +312,7 @@ def run_closed_loop(
         vs.append(v)
         us.append(u)
         truth_clock.t_plant, truth_clock.s, truth_clock.v = t_end, s, v
-        step_frames: list[tuple[float, int, Delivery]] = []
-        kk = k + 1
-        if kk % imu_every == 0:
-            a_s = accelerometer(m, np.array([t_end]), np.array([a]), np.array([g]), rng_imu)
-            ts_f = stamp(t_end, bus.IMU.latency_s)
-            vals = bus.imu_signals(inject.accel(t_end, float(a_s[0])))
-            frame = codec.frame(bus.IMU.message, vals, counters[0], ts_f)
-            step_frames.append((ts_f, bus.IMU.order, Delivery("imu", frame)))
-            counters[0] += 1
-        if kk % wheel_every == 0:
-            w = inject.wheels(t_end, wheel_speeds(m, np.array([v]), rng_wheel)[0], u)
-            ts_f = stamp(t_end, bus.WHEELS.latency_s)
-            vals = bus.wheel_signals(float(x) for x in w)
-            frame = codec.frame(bus.WHEELS.message, vals, counters[1], ts_f)
-            step_frames.append((ts_f, bus.WHEELS.order, Delivery("wheel", frame)))
-            counters[1] += 1
-        if kk % ref_every == 0:
-            ts_f = stamp(t_end, bus.REFERENCE.latency_s)
-            vals = bus.reference_signals(s, v)
-            frame = codec.frame(bus.REFERENCE.message, vals, counters[2], ts_f)
-            step_frames.append((ts_f, bus.REFERENCE.order, Delivery("ref", frame)))
-            counters[2] += 1
-        delivered = inject.frames(t_end, start + t_end, bus.in_bus_order(step_frames))
+        delivered = sensors.step(k + 1, t_end, s, v, a, g, u)
         for frame in delivered:
             if t0_abs is None:
                 t0_abs = frame.timestamp
