@@ -36,6 +36,7 @@ COMMANDS = (
     "replay",
     "run",
     "play",
+    "vehicle",
     "record",
     "report",
     "map",

@@ -19,10 +19,13 @@ without vcan.
   once), ``wait_s=0`` waits not at all.
 - Reliable and blocking: a frame is never dropped by Zenoh's congestion control, and each
   receiver queues what it has not read yet.
-- A frame on the wire: version, the sender's id, the send time (``time.time()``, the
-  frame's timestamp at every receiver: on one machine one clock, like a bus where every
-  node sees a frame at once), arbitration id, flags, dlc, the data
-  (``pack``/``unpack``; 23 bytes + data).
+- A received frame's timestamp is its arrival in this bus's queue (``time.time()``), as
+  SocketCAN stamps a frame when it reaches the socket: a receiver that looks at its
+  queue, finds it empty and moves its clock on (the stack's watchdog ticks) never gets a
+  frame stamped before that. ``timestamps="tx"`` gives the sender's send time instead
+  (the same stamp at every receiver, but one that arrives late is in the past).
+- A frame on the wire: version, the sender's id, the send time, arbitration id, flags,
+  dlc, the data (``pack``/``unpack``; 23 bytes + data).
 
 This module, and no other of ``can/``, opens a Zenoh session (docs/design.md, import
 rules): it is CAN-side I/O that python-can loads by its entry point, so it cannot reach
@@ -116,8 +119,12 @@ class ZenohBus(can.BusABC):
         connect: str | Sequence[str] | None = None,
         receive_own_messages: bool = False,
         wait_s: float = 2.0,
+        timestamps: str = "rx",
         **kwargs: Any,
     ) -> None:
+        if timestamps not in ("rx", "tx"):
+            raise can.CanInitializationError(f"timestamps={timestamps!r}: 'rx' or 'tx'")
+        self._rx_stamps = timestamps == "rx"
         channel = str(channel) if channel not in (None, "") else "vs"
         if any(c in channel for c in "*$?#"):
             raise can.CanInitializationError(f"zenoh channel {channel!r}: no wildcards")
@@ -158,6 +165,8 @@ class ZenohBus(can.BusABC):
         except ValueError:
             return
         if sender != self._id:
+            if self._rx_stamps:
+                msg.timestamp = time.time()
             msg.channel = self.channel
             self._queue.put(msg)
 
