@@ -20,6 +20,7 @@ COMMANDS = (
     "replay",
     "run",
     "play",
+    "vehicle",
     "record",
     "report",
     "map",
