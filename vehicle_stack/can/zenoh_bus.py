@@ -39,6 +39,7 @@ import os
 import queue
 import secrets
 import struct
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -51,6 +52,7 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7450"
 ENV_LISTEN = "VEHICLE_STACK_CAN_LISTEN"
 ENV_CONNECT = "VEHICLE_STACK_CAN_CONNECT"
 VERSION = 1
+CLOSE_TIMEOUT_S = 5.0
 HEADER = struct.Struct("<BQdIBB")  # version, sender, timestamp, id, flags, dlc
 FLAGS = (
     "is_extended_id",
@@ -141,6 +143,8 @@ class ZenohBus(can.BusABC):
         self._id = secrets.randbits(64)
         self._own = bool(receive_own_messages)
         self._queue: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
+        self._closed = True  # until the session is open: nothing to shut down
+        self._closing = False  # shutdown began: samples are ignored
         try:
             self._session = zenoh.open(session_config(listen_eps, connect_eps))
         except zenoh.ZError as exc:
@@ -164,7 +168,7 @@ class ZenohBus(can.BusABC):
             sender, msg = unpack(sample.payload.to_bytes())
         except ValueError:
             return
-        if sender != self._id:
+        if sender != self._id and not self._closing:
             if self._rx_stamps:
                 msg.timestamp = time.time()
             msg.channel = self.channel
@@ -193,9 +197,17 @@ class ZenohBus(can.BusABC):
             self._queue.put(echo)
 
     def shutdown(self) -> None:
+        """Close the session from a thread of its own, joined with a bound: the caller
+        (python-can's tools on SIGINT) waits with the GIL released, so a delivery in
+        flight can finish, and it is never held up longer than CLOSE_TIMEOUT_S."""
         if not getattr(self, "_closed", True):
-            self._closed = True
-            self._sub.undeclare()
-            self._pub.undeclare()
-            self._session.close()
+            self._closed = self._closing = True
+            closer = threading.Thread(target=self._close, name="zenoh-bus-close", daemon=True)
+            closer.start()
+            closer.join(CLOSE_TIMEOUT_S)
         super().shutdown()
+
+    def _close(self) -> None:
+        self._sub.undeclare()
+        self._pub.undeclare()
+        self._session.close()
