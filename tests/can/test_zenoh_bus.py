@@ -80,6 +80,11 @@ def test_two_buses_in_one_process_see_each_other_not_themselves() -> None:
         b.shutdown()
 
 
+def _default_sigint() -> None:
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 RECEIVER = textwrap.dedent(
     """
     import json, sys, can
@@ -127,11 +132,16 @@ def test_two_processes_and_python_cans_logger_on_the_plugin_bus(tmp_path: Path) 
     assert receiver.stdout is not None
     assert receiver.stdout.readline().strip() == "up"
     bus_args = ["-i", "zenoh", "-c", channel, "--bus-kwargs", f"connect={ep}"]
+    logger_cmd = [sys.executable, "-X", "faulthandler", "-m", "can.logger", *bus_args]
     logger = subprocess.Popen(
-        [sys.executable, "-m", "can.logger", *bus_args, "-f", str(recorded)],
+        [*logger_cmd, "-f", str(recorded)],
         stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
         env=env,
+        # SIGINT as in a shell: the test process may have it ignored or blocked (seen after
+        # other tests of the session), which a child inherits: the logger could not stop
+        preexec_fn=_default_sigint,
     )
     try:
         assert logger.stdout is not None
@@ -157,8 +167,15 @@ def test_two_processes_and_python_cans_logger_on_the_plugin_bus(tmp_path: Path) 
         time.sleep(1.0)
     finally:
         logger.send_signal(signal.SIGINT)
-        logger.communicate(timeout=30)
-        receiver.kill() if receiver.poll() is None else None
+        try:
+            logger.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            logger.send_signal(signal.SIGABRT)  # faulthandler: where it hangs
+            _, where = logger.communicate(timeout=30)
+            pytest.fail(f"can.logger did not stop on SIGINT:\n{where}")
+        finally:
+            if receiver.poll() is None:
+                receiver.kill()
     rec = list(read_log(recorded))
     by_id = {
         "player": [m for m in rec if 0x100 <= m.arbitration_id < 0x107],

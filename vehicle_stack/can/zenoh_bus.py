@@ -197,7 +197,8 @@ class ZenohBus(can.BusABC):
             self._queue.put(echo)
 
     def shutdown(self) -> None:
-        """Close the session from a thread of its own, joined with a bound: the caller
+        """Close the session from a thread of its own, joined with a bound
+        (CLOSE_TIMEOUT_S): a tool's exit is never held up longer by Zenoh."""Close the session from a thread of its own, joined with a bound: the caller
         (python-can's tools on SIGINT) waits with the GIL released, so a delivery in
         flight can finish, and it is never held up longer than CLOSE_TIMEOUT_S."""
         if not getattr(self, "_closed", True):
