@@ -198,9 +198,7 @@ class ZenohBus(can.BusABC):
 
     def shutdown(self) -> None:
         """Close the session from a thread of its own, joined with a bound
-        (CLOSE_TIMEOUT_S): a tool's exit is never held up longer by Zenoh."""Close the session from a thread of its own, joined with a bound: the caller
-        (python-can's tools on SIGINT) waits with the GIL released, so a delivery in
-        flight can finish, and it is never held up longer than CLOSE_TIMEOUT_S."""
+        (CLOSE_TIMEOUT_S): a tool's exit is never held up longer by Zenoh."""
         if not getattr(self, "_closed", True):
             self._closed = self._closing = True
             closer = threading.Thread(target=self._close, name="zenoh-bus-close", daemon=True)
