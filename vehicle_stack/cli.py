@@ -34,6 +34,8 @@ COMMANDS = (
     "simulate",
     "replay",
     "run",
+    "play",
+    "vehicle",
     "record",
     "report",
     "map",
