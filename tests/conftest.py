@@ -11,6 +11,7 @@ import contextlib
 import inspect
 import io
 import json
+import signal
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -155,3 +156,11 @@ def paper_truth() -> PaperTruth:
     """The true trajectory of paper-sim seed 7 (what the sensors of the log measured)."""
     scenario = build_scenario("paper-sim", 7)
     return PaperTruth(scenario, drive(scenario))
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` of a child that must take Ctrl-C: SIGINT unblocked and at its default
+    (a child inherits an ignored or blocked SIGINT from the test process, which some of the
+    libraries under test leave so)."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -18,6 +18,7 @@ from pathlib import Path
 import can
 import pytest
 
+from tests.conftest import default_sigint
 from vehicle_stack.can.zenoh_bus import ZenohBus, pack, unpack
 from vehicle_stack.io.logs import read_log, write_log
 
@@ -80,11 +81,6 @@ def test_two_buses_in_one_process_see_each_other_not_themselves() -> None:
         b.shutdown()
 
 
-def _default_sigint() -> None:
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 RECEIVER = textwrap.dedent(
     """
     import json, sys, can
@@ -141,7 +137,7 @@ def test_two_processes_and_python_cans_logger_on_the_plugin_bus(tmp_path: Path) 
         env=env,
         # SIGINT as in a shell: the test process may have it ignored or blocked (seen after
         # other tests of the session), which a child inherits: the logger could not stop
-        preexec_fn=_default_sigint,
+        preexec_fn=default_sigint,
     )
     try:
         assert logger.stdout is not None

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import BUNDLED_PAPER_LOG, REPLAY_DIR, replay_json, run_cli
+from tests.conftest import BUNDLED_PAPER_LOG, REPLAY_DIR, default_sigint, replay_json, run_cli
 from tests.fleet.conftest import FleetDrives
 from vehicle_stack.fleet.table import read_table
 
@@ -36,7 +36,13 @@ def test_ctrl_c_keeps_the_rows_finished_so_far(fleet_drives: FleetDrives, tmp_pa
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "vehicle_stack", "fleet", "replay", str(listing)]
     cmd += ["--out", str(out), "--workers", "1", "--json"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=default_sigint,  # the child takes Ctrl-C whatever this process left set
+    )
     try:
         deadline = time.monotonic() + 120
         while not (out / "drives" / "a" / "replay.json").exists():

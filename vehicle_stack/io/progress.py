@@ -146,7 +146,9 @@ class Progress:
             self._bar = None
         print(f"vehicle-stack: {self.desc}: {text}", file=self._stream, flush=True)
 
-    def close(self) -> None:
+    def close(self, failed: bool = False) -> None:
+        """End the progress: a last "done" line (lines mode), none when the work ``failed``
+        (its one-line error follows)."""
         global _active
         if self._closed:
             return
@@ -156,7 +158,7 @@ class Progress:
         if self._bar is not None:
             self._bar.close()
             self._bar = None
-        elif self._mode == "lines":
+        elif self._mode == "lines" and not failed:
             elapsed = time.monotonic() - self._t0
             if self.lines or elapsed >= self._quiet_s:
                 unit = f" {self.unit}" if self.unit else ""
@@ -165,8 +167,8 @@ class Progress:
     def __enter__(self) -> Progress:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        self.close(failed=exc_type is not None)
 
 
 def runs_progress(desc: str, runs: int) -> tuple[Progress, Callable[[int], DoneOf]]:
