@@ -164,3 +164,11 @@ def default_sigint() -> None:
     libraries under test leave so)."""
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture(autouse=True)
+def _no_progress_lines(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No progress lines on stderr (a loaded machine makes any run longer than their 2 s
+    threshold): the tests that check stderr line by line see only what they test. The
+    progress itself is tested in tests/io/test_progress.py, which clears this."""
+    monkeypatch.setenv("VEHICLE_STACK_PROGRESS", "0")

@@ -24,6 +24,12 @@ class Pipe(io.StringIO):
         return False
 
 
+@pytest.fixture(autouse=True)
+def _progress_on(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Progress and status lines as a user gets them (tests/conftest.py turns them off)."""
+    monkeypatch.delenv("VEHICLE_STACK_PROGRESS", raising=False)
+
+
 def test_lines_every_tenth_and_a_last_line(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("VEHICLE_STACK_PROGRESS", raising=False)
     out = Pipe()
@@ -56,6 +62,7 @@ def test_short_work_prints_nothing_and_inner_work_is_silent(
 
 def test_replay_json_is_one_object_on_stdout_with_progress_on_stderr() -> None:
     env = {**os.environ, "VEHICLE_STACK_PROGRESS_S": "0.2"}
+    env.pop("VEHICLE_STACK_PROGRESS", None)  # the suite's default is off (tests/conftest.py)
     cmd = [sys.executable, "-m", "vehicle_stack", "replay", str(REPLAY_DIR / "paper-sim.log")]
     proc = subprocess.run([*cmd, "--json"], capture_output=True, text=True, env=env, timeout=300)
     assert proc.returncode == 0, proc.stderr
