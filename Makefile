@@ -21,7 +21,7 @@ lint: setup-test
 	$(VENV)/lint-imports
 
 test: lint
-	$(VENV)/python -m pytest -q --durations=25
+	$(VENV)/python -m pytest -q -n 2 --dist loadscope --durations=25
 
 clean:
 	rm -rf out .pytest_cache .mypy_cache .ruff_cache

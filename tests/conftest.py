@@ -172,3 +172,17 @@ def _no_progress_lines(monkeypatch: pytest.MonkeyPatch) -> None:
     threshold): the tests that check stderr line by line see only what they test. The
     progress itself is tested in tests/io/test_progress.py, which clears this."""
     monkeypatch.setenv("VEHICLE_STACK_PROGRESS", "0")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The modules that take longest start first: the VM boot (``vcan``), then those with
+    slow tests. Under ``make test``'s ``-n 2 --dist loadscope`` each module goes to one
+    worker in this order, so the quick ones fill in at the end instead of a long module
+    starting last (the order within a module is kept)."""
+
+    def module(item: pytest.Item) -> str:
+        return item.nodeid.split("::")[0]
+
+    vm = {module(i) for i in items if i.get_closest_marker("vcan")}
+    slow = {module(i) for i in items if i.get_closest_marker("slow")}
+    items.sort(key=lambda i: (module(i) not in vm, module(i) not in slow))

@@ -14,6 +14,8 @@ import pytest
 
 from vehicle_stack.cli import main
 
+# the contract written out, not imported from vehicle_stack.cli: a command renamed or gone
+# must fail here
 COMMANDS = (
     "demo",
     "simulate",
@@ -25,8 +27,11 @@ COMMANDS = (
     "report",
     "map",
     "calibrate-bias",
+    "plan",
+    "experiment",
+    "bench",
+    "fleet",
 )
-COMMANDS += ("plan", "experiment", "bench", "fleet")
 HEAVY = ("scipy", "matplotlib", "zenoh", "mcap", "numpy", "can", "cantools", "osqp", "tqdm")
 
 

@@ -19,16 +19,9 @@ import can
 import pytest
 
 from tests.conftest import default_sigint
+from tests.processes import free_tcp_endpoint
 from vehicle_stack.can.zenoh_bus import ZenohBus, pack, unpack
 from vehicle_stack.io.logs import read_log, write_log
-
-
-def free_endpoint() -> str:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def test_the_interface_is_registered_with_python_can() -> None:
@@ -63,7 +56,7 @@ def test_a_frame_survives_the_wire(msg: can.Message) -> None:
 
 
 def test_two_buses_in_one_process_see_each_other_not_themselves() -> None:
-    ep = free_endpoint()
+    ep = free_tcp_endpoint()
     a = can.Bus(interface="zenoh", channel="t-inproc", listen=ep)
     b = can.Bus(interface="zenoh", channel="t-inproc", connect=ep, receive_own_messages=True)
     try:
@@ -104,7 +97,7 @@ RECEIVER = textwrap.dedent(
 
 
 def test_two_processes_and_python_cans_logger_on_the_plugin_bus(tmp_path: Path) -> None:
-    ep, channel = free_endpoint(), "t-procs"
+    ep, channel = free_tcp_endpoint(), "t-procs"
     n_play, n_own = 400, 250
     frames = [
         can.Message(

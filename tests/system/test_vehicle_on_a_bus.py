@@ -8,15 +8,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
+from tests.processes import STACK, child_env, free_tcp_endpoint, wait_for_line
 from vehicle_stack.config import load_config
 from vehicle_stack.io.map_files import load_grade_map
 from vehicle_stack.io.route_files import load_plan, load_route
@@ -25,23 +24,14 @@ from vehicle_stack.sim.closed_loop import closed_loop_scenario, run_closed_loop
 STRETCH_M = 250.0
 
 
-def free_endpoint() -> str:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
-
-
 @pytest.mark.slow
 def test_vehicle_and_run_close_the_loop_over_the_zenoh_bus(tmp_path: Path) -> None:
-    ep, channel = free_endpoint(), "t-closed-loop"
+    ep, channel = free_tcp_endpoint(), "t-closed-loop"
     stem = tmp_path / "veh"
-    cli = [sys.executable, "-m", "vehicle_stack"]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1", "VEHICLE_STACK_PROGRESS": "0"}
+    env = child_env()
     vehicle = subprocess.Popen(
         [
-            *cli,
+            *STACK,
             "vehicle",
             "--scenario",
             "urban-12km",
@@ -67,16 +57,12 @@ def test_vehicle_and_run_close_the_loop_over_the_zenoh_bus(tmp_path: Path) -> No
     )
     run = None
     try:
-        assert vehicle.stderr is not None
-        line = ""
-        while "standing at" not in line:
-            line = vehicle.stderr.readline()
-            assert line, "vehicle ended before it was on the bus"
+        wait_for_line(vehicle.stderr, "standing at", "vehicle")
         config = Path(f"{stem}.toml")
         config.write_text(config.read_text() + "\n[telemetry]\nenabled = false\n")
         run = subprocess.Popen(
             [
-                *cli,
+                *STACK,
                 "run",
                 "--map",
                 f"{stem}.map.csv",
