@@ -13,6 +13,7 @@ from vehicle_stack.control.safety import SafetyConfig
 from vehicle_stack.errors import require_non_negative, require_positive
 from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.estimation.monitor import MonitorConfig
+from vehicle_stack.io.reference_files import ReferenceConfig
 from vehicle_stack.io.tomlconf import from_dict, read_toml
 from vehicle_stack.model.vehicle import VehicleParams
 
@@ -78,6 +79,7 @@ class Config:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
     monitor: MonitorConfig = field(default_factory=MonitorConfig)  # input-health checks
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)  # --reference fixes
     vehicle_id: str = "sim"
     status_period_s: float = 1.0
 

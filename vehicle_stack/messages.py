@@ -6,6 +6,7 @@ first frame of the run (kernel rx time live, log time in replay).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -69,6 +70,20 @@ class ReferencePosition:
 
 
 @dataclass(frozen=True, slots=True)
+class GnssFix:
+    """A GNSS position on the bus (a logger's receiver): WGS84 latitude and longitude,
+    whether the receiver flags it valid, its horizontal accuracy in m (NaN: not given).
+    Evaluation only, like ``ReferencePosition``: projected onto the map's s
+    (``maps/projection.py``), never an input of the estimator."""
+
+    t: float
+    lat_deg: float
+    lon_deg: float
+    valid: bool = True
+    accuracy_m: float = math.nan
+
+
+@dataclass(frozen=True, slots=True)
 class Estimate:
     """Estimated state [s, v] with its covariance (row-major 2x2)."""
 
@@ -95,4 +110,4 @@ class ForceCommand:
     solver_status: str
 
 
-Measurement = WheelSpeeds | Acceleration | ReferencePosition
+Measurement = WheelSpeeds | Acceleration | ReferencePosition | GnssFix

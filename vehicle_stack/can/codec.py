@@ -18,7 +18,13 @@ from vehicle_stack.can.dbc_loader import load_dbc
 from vehicle_stack.can.fields import SplitField
 from vehicle_stack.can.profile import MessageChecks, Profile
 from vehicle_stack.errors import InputError
-from vehicle_stack.messages import Acceleration, Measurement, ReferencePosition, WheelSpeeds
+from vehicle_stack.messages import (
+    Acceleration,
+    GnssFix,
+    Measurement,
+    ReferencePosition,
+    WheelSpeeds,
+)
 
 ROLE_WHEEL_SPEEDS = "wheel_speeds"
 ROLE_ACCELERATION = "acceleration"
@@ -99,9 +105,7 @@ class Codec:
             (p.acceleration.message, (p.acceleration.signal,)),
         ]
         if p.reference is not None:
-            named.append(
-                (p.reference.message, (p.reference.distance, p.reference.speed, p.reference.valid))
-            )
+            named.append((p.reference.message, p.reference.signals()))
         if p.command is not None:
             named.append((p.command.message, (p.command.force, p.command.mode, p.command.v_ref)))
         if p.status is not None:
@@ -242,15 +246,25 @@ class Codec:
             elif role == ROLE_ACCELERATION:
                 out.append(Acceleration(t, values[self._acc.signal] * self._acc.scale))
             elif role == ROLE_REFERENCE and self._ref is not None:
-                valid = True if self._ref.valid is None else bool(values[self._ref.valid])
-                out.append(
-                    ReferencePosition(t, values[self._ref.distance], values[self._ref.speed], valid)
-                )
+                out.append(self._reference(t, values))
         for m in out:
             for v in _floats(m):
                 if not math.isfinite(v):
                     raise Rejected("non_finite")
         return out
+
+    def _reference(self, t: float, values: dict[str, float]) -> ReferencePosition | GnssFix:
+        """The reference message: a GNSS fix (latitude/longitude) or a reference unit's
+        distance along the road (the profile's ``[reference]``)."""
+        ref = self._ref
+        assert ref is not None
+        valid = True if ref.valid is None else bool(values[ref.valid])
+        if ref.latitude is not None and ref.longitude is not None:
+            accuracy = math.nan if ref.accuracy is None else values[ref.accuracy]
+            return GnssFix(t, values[ref.latitude], values[ref.longitude], valid, accuracy)
+        assert ref.distance is not None
+        speed = math.nan if ref.speed is None else values[ref.speed]
+        return ReferencePosition(t, values[ref.distance], speed, valid)
 
     def encode(self, name: str, values: dict[str, float], counter: int = 0) -> bytes:
         """Encode one message of the profile's DBC with its counter and checksum.
@@ -307,4 +321,6 @@ def _floats(m: Measurement) -> tuple[float, ...]:
         return (m.fl, m.fr, m.rl, m.rr)
     if isinstance(m, Acceleration):
         return (m.a_sensor,)
-    return (m.s_m, m.v_mps)
+    if isinstance(m, GnssFix):  # accuracy may be NaN: not given
+        return (m.lat_deg, m.lon_deg)
+    return (m.s_m,) if math.isnan(m.v_mps) else (m.s_m, m.v_mps)

@@ -48,10 +48,43 @@ class AccelerationSignal:
 
 @dataclass(frozen=True)
 class ReferenceSignals:
+    """The position reference on the bus (evaluation only): either the distance along the
+    road (and its speed) of a reference unit (the simulator's ``VS_REF_POSITION``), or a
+    GNSS receiver's latitude and longitude, projected onto the map's s (docs/reference.md).
+    ``valid``: a fix counts only where it is nonzero; ``accuracy``: the fix's horizontal
+    accuracy in m (fixes beyond ``[reference] max_accuracy_m`` of the config are dropped)."""
+
     message: str
-    distance: str
-    speed: str
+    distance: str | None = None
+    speed: str | None = None
+    latitude: str | None = None
+    longitude: str | None = None
     valid: str | None = None
+    accuracy: str | None = None
+
+    def __post_init__(self) -> None:
+        gnss = (self.latitude is not None, self.longitude is not None)
+        if gnss[0] != gnss[1]:
+            raise ValueError("reference: latitude and longitude go together")
+        if (self.distance is None) == (not gnss[0]):
+            raise ValueError("reference: name either distance or latitude and longitude")
+        if self.speed is not None and self.distance is None:
+            raise ValueError("reference: speed goes with distance")
+
+    @property
+    def gnss(self) -> bool:
+        """A GNSS position (latitude/longitude), not a distance along the road."""
+        return self.latitude is not None
+
+    def signals(self) -> tuple[str | None, ...]:
+        return (
+            self.distance,
+            self.speed,
+            self.latitude,
+            self.longitude,
+            self.valid,
+            self.accuracy,
+        )
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vehicle_stack.commands._bus import add_bus_options, bus_named, open_bus_from_args
-from vehicle_stack.commands._options import add_json, add_stack_inputs
+from vehicle_stack.commands._options import (
+    add_json,
+    add_reference_arguments,
+    add_stack_inputs,
+    reference_options,
+)
 from vehicle_stack.errors import InputError
 
 if TYPE_CHECKING:
@@ -39,6 +44,7 @@ def add_parser(subparsers: Subparsers) -> None:
         action="store_true",
         help="pace the frames at their log times (the stack's own clock)",
     )
+    add_reference_arguments(p)
     add_bus_options(p, "bus arguments (python-can's; none: nothing is sent on any bus)")
     add_json(p)
     p.set_defaults(func=run)
@@ -72,6 +78,7 @@ def replay_json(
         realtime=realtime,
         bus=bus,
         phase=phase,
+        reference=reference_options(args),
     )
 
 

@@ -8,7 +8,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vehicle_stack.commands._bus import add_bus_options, bus_label, open_bus_from_args
-from vehicle_stack.commands._options import add_stack_inputs
+from vehicle_stack.commands._options import (
+    add_reference_arguments,
+    add_stack_inputs,
+    reference_options,
+)
 
 if TYPE_CHECKING:
     from vehicle_stack.commands import Subparsers
@@ -23,6 +27,7 @@ def add_parser(subparsers: Subparsers) -> None:
     p = subparsers.add_parser("run", help="live on a CAN bus until SIGINT/SIGTERM")
     add_bus_options(p, "bus arguments (python-can's: the bus the stack runs on)")
     add_stack_inputs(p, "", " (no route: no commands are computed)")
+    add_reference_arguments(p)
     p.add_argument("--health-log", metavar="F.jsonl", help="also append the health to a file")
     p.add_argument(
         "--status-s",
@@ -44,7 +49,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     from vehicle_stack.can.bus import BusMonitor, link_probe
     from vehicle_stack.config import load_config
     from vehicle_stack.io.progress import StatusLine
-    from vehicle_stack.stack.build import build_pipeline, load_inputs
+    from vehicle_stack.stack.build import build_pipeline, load_inputs, load_reference
     from vehicle_stack.stack.live import bus_health, run_loop, stop_on_signals
     from vehicle_stack.telemetry.publisher import make_publisher
 
@@ -55,6 +60,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         Path(args.route) if args.route else None,
         Path(args.plan) if args.plan else None,
     )
+    reference = load_reference(reference_options(args), config, inputs, args.map)
     publisher = make_publisher(config, Path(args.health_log) if args.health_log else None)
     if publisher is not None:
         _wait_for_subscribers(publisher, config.telemetry.wait_subscribers_s)
@@ -71,6 +77,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         publish=publisher.publish if publisher else None,
         history=LIVE_HISTORY,
         bus_health=bus_health(monitor),
+        reference=reference,
     )
     stop = threading.Event()
     stop_on_signals(stop)
@@ -100,7 +107,11 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         "commands": pipeline.n_commands,
         "telemetry_dropped": publisher.dropped if publisher is not None else 0,
         "bus": stats.snapshot(time.monotonic()),
+        "ekf": pipeline.ekf_errors.summary(),
+        "dead_reckoning": pipeline.dr_errors.summary(),
     }
+    if reference is not None:
+        summary["reference"] = reference.summary()
     print(
         f"vehicle-stack: stopped: {stats.received} frames in, {stats.sent} out, "
         f"{stats.suppressed} not sent (bus down), bus errors {dict(stats.errors)}",

@@ -179,6 +179,10 @@ def map_from_track(
     9. :func:`map_from_altitude` is applied to the readings over ``s`` (one smoothing
        of the final profile; step 8's smoothing only serves to measure ``s``).
 
+    10. Each map sample gets the position of the track at its s (latitude and longitude
+        interpolated linearly between the points the distance runs through): the polyline a
+        GNSS reference is projected onto (:mod:`vehicle_stack.maps.projection`).
+
     Timestamps are not used (a grade map needs none).  ``s = 0`` is the first kept point;
     the map starts at the first kept reading.  Raises :class:`InputError` when fewer than 2
     points, or 2 places with a consistent altitude, remain.
@@ -257,7 +261,9 @@ def map_from_track(
     z_smooth = np.interp(h, grid, z_grid)
     s = np.concatenate(([0.0], np.cumsum(np.hypot(dh, np.diff(z_smooth)))))
     gm = map_from_altitude(s[read_at], z_r, spacing_m=spacing_m, smoothing_m=smoothing_m)
-    return gm, report
+    # where each map sample is: the track's positions over its s, on the map's grid
+    lat_m, lon_m = np.interp(gm.s_m, s, lat_u), np.interp(gm.s_m, s, lon_u)
+    return GradeMap(gm.s_m, gm.altitude_m, gm.grade, lat_m, lon_m), report
 
 
 def build_map(path: PathLike, *, spacing_m: float = 5.0, smoothing_m: float = 50.0) -> GradeMap:

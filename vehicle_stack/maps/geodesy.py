@@ -71,3 +71,36 @@ def haversine_rad(
     )
     d: FloatArray = 2.0 * EARTH_RADIUS_M * np.arcsin(np.sqrt(np.clip(a, 0.0, 1.0)))
     return d
+
+
+#: WGS84 semi-major axis (m) and flattening: the ellipsoid of :func:`enu_m`.
+WGS84_A_M = 6378137.0
+WGS84_F = 1.0 / 298.257223563
+
+
+def enu_m(
+    lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike, lat0_deg: float, lon0_deg: float
+) -> tuple[FloatArray, FloatArray]:
+    """East and north (m) of points on the WGS84 ellipsoid (at zero height) in the local
+    tangent plane at ``lat0_deg, lon0_deg``: geodetic to ECEF, then rotated to ENU (the
+    up component dropped).  Over a few tens of km the plane's distances are the
+    ellipsoid's to a fraction of a millimetre a metre (the curvature drops the points
+    below the plane, not along it)."""
+    e2 = WGS84_F * (2.0 - WGS84_F)
+
+    def ecef(lat: FloatArray, lon: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        n = WGS84_A_M / np.sqrt(1.0 - e2 * np.sin(lat) ** 2)
+        return (
+            n * np.cos(lat) * np.cos(lon),
+            n * np.cos(lat) * np.sin(lon),
+            n * (1.0 - e2) * np.sin(lat),
+        )
+
+    lat, lon = np.radians(np.asarray(lat_deg, float)), np.radians(np.asarray(lon_deg, float))
+    lat0, lon0 = np.radians(np.float64(lat0_deg)), np.radians(np.float64(lon0_deg))
+    x, y, z = ecef(lat, lon)
+    x0, y0, z0 = ecef(lat0, lon0)
+    dx, dy, dz = x - x0, y - y0, z - z0
+    east = -np.sin(lon0) * dx + np.cos(lon0) * dy
+    north = -np.sin(lat0) * np.cos(lon0) * dx - np.sin(lat0) * np.sin(lon0) * dy + np.cos(lat0) * dz
+    return np.asarray(east, dtype=float), np.asarray(north, dtype=float)

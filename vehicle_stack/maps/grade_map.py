@@ -43,6 +43,10 @@ class GradeMap:
     s_m: FloatArray
     altitude_m: FloatArray
     grade: FloatArray
+    # where the samples are (WGS84, degrees), when the map was built from a GPS track: the
+    # polyline a GNSS reference is projected onto (maps/projection.py); the lookup ignores it
+    lat_deg: FloatArray | None = None
+    lon_deg: FloatArray | None = None
     _dgrade: FloatArray = field(init=False, repr=False)
     # the same numbers as Python lists, for scalar lookups (grade_and_slope_at)
     _lists: tuple[list[float], list[float], list[float]] = field(init=False, repr=False)
@@ -88,10 +92,35 @@ class GradeMap:
                 f"grade[{i}]={float(p[i])}"
             )
         dgrade = np.diff(p) / ds
+        arrays.update(self._positions(len(s)))
         for name, arr in (*arrays.items(), ("_dgrade", dgrade)):
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "_lists", (s.tolist(), p.tolist(), dgrade.tolist()))
+
+    def _positions(self, n: int) -> dict[str, FloatArray]:
+        """``lat_deg`` and ``lon_deg`` checked: both or neither, one per sample, finite."""
+        if self.lat_deg is None and self.lon_deg is None:
+            return {}
+        if self.lat_deg is None or self.lon_deg is None:
+            raise InputError("grade map: lat_deg and lon_deg go together")
+        out = {}
+        named = (("lat_deg", self.lat_deg, 90.0), ("lon_deg", self.lon_deg, 180.0))
+        for name, value, limit in named:
+            arr = np.array(value, dtype=np.float64)
+            if arr.shape != (n,):
+                raise InputError(f"grade map: {name} must have one value per sample ({n})")
+            bad = np.flatnonzero(~(np.abs(arr) <= limit))
+            if bad.size:
+                i = int(bad[0])
+                raise InputError(f"grade map: {name}[{i}]={float(arr[i])} is out of range")
+            out[name] = arr
+        return out
+
+    @property
+    def has_positions(self) -> bool:
+        """The map knows where its samples are (``lat_deg``, ``lon_deg``)."""
+        return self.lat_deg is not None
 
     # ------------------------------------------------------------------ properties
     @property

@@ -1,6 +1,7 @@
 """The one place the stack is put together, for replay, live and the closed loop alike:
 ``load_inputs`` reads what the stack runs on (the codec of a CAN profile, a grade map, a
-route and plan), ``build_pipeline`` assembles a ``Pipeline`` on them (no I/O).
+route and plan), ``load_reference`` the position reference of ``--reference``,
+``build_pipeline`` assembles a ``Pipeline`` on them (no I/O).
 """
 
 from __future__ import annotations
@@ -12,11 +13,15 @@ from pathlib import Path
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
+from vehicle_stack.errors import InputError
 from vehicle_stack.io.map_files import load_grade_map
+from vehicle_stack.io.reference_files import load_reference_track
 from vehicle_stack.io.route_files import load_plan, load_route
 from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.maps.projection import MapProjection
 from vehicle_stack.planning.reference import Plan, References
 from vehicle_stack.planning.route import Route
+from vehicle_stack.stack.evaluation import BUS, Reference, ReferenceOptions
 from vehicle_stack.stack.pipeline import Pipeline, PositionSource
 
 
@@ -47,6 +52,41 @@ def load_inputs(
     )
 
 
+def load_reference(
+    options: ReferenceOptions | None, config: Config, inputs: StackInputs, map_name: str | None
+) -> Reference | None:
+    """The position reference of ``--reference`` (None: none given): a file, or ``bus``
+    (the profile's ``[reference]``); a latitude/longitude one is projected onto the map
+    ``map_name``, which must carry its samples' positions (``map build`` writes them)."""
+    if options is None:
+        return None
+    profile = inputs.codec.profile
+    track = None
+    if options.source == BUS:
+        if profile.reference is None:
+            raise InputError(
+                f"--reference bus: profile {profile.name!r} ({profile.path}) has no "
+                "[reference] section"
+            )
+        positions = profile.reference.gnss
+    else:
+        track = load_reference_track(options.source)
+        positions = track.positions
+    projection = None
+    if positions:
+        gm = inputs.grade_map
+        what = f"{options.source}: a latitude/longitude reference"
+        if gm is None:
+            raise InputError(f"{what} is projected onto a map: give --map")
+        if gm.lat_deg is None or gm.lon_deg is None:
+            raise InputError(
+                f"{map_name}: no lat_deg,lon_deg columns ({what} needs a map built by "
+                "'map build' from a GPS track; an s_m reference works with any map)"
+            )
+        projection = MapProjection(gm.s_m, gm.lat_deg, gm.lon_deg)
+    return Reference(options, config.reference, track, projection)
+
+
 def build_pipeline(
     config: Config,
     inputs: StackInputs,
@@ -55,8 +95,11 @@ def build_pipeline(
     history: int | None = None,
     position_source: PositionSource | None = None,
     bus_health: Callable[[], dict[str, object]] | None = None,
+    reference: Reference | None = None,
 ) -> Pipeline:
     """The stack on these inputs (arguments as ``Pipeline``'s)."""
+    if reference is not None:
+        config = reference.configure(config)
     refs = None
     if inputs.route is not None:
         refs = References(inputs.route, inputs.grade_map, inputs.plan)
@@ -69,4 +112,5 @@ def build_pipeline(
         history=history,
         position_source=position_source,
         bus_health=bus_health,
+        reference=reference,
     )

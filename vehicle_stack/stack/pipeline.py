@@ -9,6 +9,7 @@ unit is ``stack/evaluation.py``, the health message ``telemetry/health.py``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import Counter, deque
@@ -29,6 +30,7 @@ from vehicle_stack.messages import (
     CommandMode,
     Estimate,
     ForceCommand,
+    GnssFix,
     ReferencePosition,
     StackState,
     WheelSpeeds,
@@ -36,7 +38,7 @@ from vehicle_stack.messages import (
 from vehicle_stack.model.vehicle import G
 from vehicle_stack.planning.reference import References
 from vehicle_stack.stack.clock import FrameClock, Step, Verdict
-from vehicle_stack.stack.evaluation import PositionErrors, add_reference
+from vehicle_stack.stack.evaluation import PositionErrors, Reference, add_reference
 from vehicle_stack.telemetry.health import (
     MEASUREMENT_TOPICS,
     HealthWindows,
@@ -61,24 +63,24 @@ class Pipeline:
         history: int | None = None,
         position_source: PositionSource | None = None,
         bus_health: Callable[[], dict[str, object]] | None = None,
+        reference: Reference | None = None,
     ) -> None:
         """``history``: keep the last this many commands, solve times and reference
         errors (a live run of days); None keeps all (a replay's metrics need them).
         ``position_source``: the controller's position (only that: the status frames,
         health and evaluation keep the estimator's). ``bus_health``: the bus block of
-        the health message (live)."""
+        the health message (live). ``reference``: the position reference of
+        ``--reference`` (``stack/evaluation.py``; None: the profile's reference unit as it
+        comes)."""
         self.config = config
         self.codec = codec
         self.references = references
         self.publish = publish
         self._position = position_source or Estimator.estimate
         self.rx = RxChecks()
-        self.estimator = Estimator(
-            config.estimator,
-            grade_map,
-            imu_rate_hz=codec.rate_hz(codec.profile.acceleration.message, 100.0),
-            wheel_rate_hz=codec.rate_hz(codec.profile.wheel_speeds.message, 50.0),
-        )
+        self.grade_map = grade_map
+        self.reference = reference
+        self.estimator = self._new_estimator(config.estimator.s0_m)
         mpc = config.mpc
         self.mpc = TrackingMpc(
             config.vehicle, mpc.horizon, mpc.ts_s, mpc.gamma, mpc.terminal_weight, mpc.slack_weight
@@ -104,6 +106,16 @@ class Pipeline:
         self.ekf_errors = PositionErrors(history)
         self._cmd = codec.profile.command
         self._status = codec.profile.status
+
+    def _new_estimator(self, s0_m: float) -> Estimator:
+        """The estimator, starting at s0_m (the config's, or a reference's first fix)."""
+        codec = self.codec
+        return Estimator(
+            dataclasses.replace(self.config.estimator, s0_m=s0_m),
+            self.grade_map,
+            imu_rate_hz=codec.rate_hz(codec.profile.acceleration.message, 100.0),
+            wheel_rate_hz=codec.rate_hz(codec.profile.wheel_speeds.message, 50.0),
+        )
 
     @property
     def clock(self) -> float:
@@ -149,8 +161,9 @@ class Pipeline:
         self.rx.received(rx, t)
         publish = self.publish
         for m in measurements:
-            if publish is not None:
-                publish(MEASUREMENT_TOPICS[type(m)], m)
+            topic = MEASUREMENT_TOPICS.get(type(m))  # a GNSS fix is not published
+            if publish is not None and topic is not None:
+                publish(topic, m)
             if isinstance(m, WheelSpeeds):
                 traction = self.safety.u_prev >= 0.0
                 v_m = self.monitor.wheels(m.t, m.fl, m.fr, m.rl, m.rr, traction)
@@ -160,9 +173,22 @@ class Pipeline:
             elif isinstance(m, Acceleration):
                 if self.monitor.accel(m.t, m.a_sensor):  # stuck or spike: withheld
                     self.estimator.on_accel(m.t, m.a_sensor)
-            elif isinstance(m, ReferencePosition):
+            elif isinstance(m, ReferencePosition) and self.reference is None:
                 add_reference(self.estimator, m, self.dr_errors, self.ekf_errors)
+            elif isinstance(m, ReferencePosition | GnssFix) and self.reference is not None:
+                self.reference.push(m)
+        if self.reference is not None:
+            self._evaluate_reference(self.reference)
         return self._tick(self.clock)
+
+    def _evaluate_reference(self, reference: Reference) -> None:
+        """The reference's fixes the clock has reached: the first (re)starts the
+        estimator there (``Reference.starts_at``), the others are evaluated."""
+        for m in reference.due(self.frame_clock):
+            if reference.starts_at(m):
+                self.estimator = self._new_estimator(m.s_m)
+            else:
+                add_reference(self.estimator, m, self.dr_errors, self.ekf_errors)
 
     def _inclination_residual(self, t: float) -> None:
         """a_sensor - dv/dt against the map's g p(s) at the estimate, for the monitor's

@@ -20,8 +20,9 @@ from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.io.logs import log_stem, read_log, write_log
 from vehicle_stack.model.vehicle import traction_energy_kwh
-from vehicle_stack.stack.build import StackInputs, build_pipeline, load_inputs
+from vehicle_stack.stack.build import StackInputs, build_pipeline, load_inputs, load_reference
 from vehicle_stack.stack.clock import MAX_GAP_S, FrameClock, valid_timestamp
+from vehicle_stack.stack.evaluation import Reference, ReferenceOptions
 
 
 def manifest_path(log: Path) -> Path:
@@ -150,6 +151,7 @@ def run_replay(
     realtime: bool = False,
     bus: can.BusABC | None = None,
     phase: Callable[[str], None] | None = None,
+    reference: Reference | None = None,
 ) -> dict[str, Any]:
     """Feed the log through the pipeline; return the replay JSON.
 
@@ -162,14 +164,15 @@ def run_replay(
     ``record``: publish the stage messages through Zenoh on loopback to a recorder
     process writing this MCAP (``mcap`` key of the JSON). ``progress(frames)`` is called
     every 10,000 frames; ``phase(text)`` names the step after the frames (the recorder's
-    finish)."""
+    finish). ``reference``: the position reference of ``--reference`` (``reference`` key;
+    a file that does not overlap the log is an InputError at the end)."""
     recorded = None
     if record is not None:
         from vehicle_stack.telemetry.session import RecordedRun
 
         recorded = RecordedRun(record, config.vehicle_id, config.telemetry)
     publish = recorded.publisher.publish if recorded is not None else None
-    pipeline = build_pipeline(config, inputs, publish=publish)
+    pipeline = build_pipeline(config, inputs, publish=publish, reference=reference)
     codec = pipeline.codec
     sent: list[can.Message] = []
     monitor = BusMonitor(link=link_probe(bus)) if bus is not None else None
@@ -201,6 +204,8 @@ def run_replay(
     if recorded is not None and phase is not None:
         phase("waiting for the recorder to write everything")
     mcap = recorded.finish() if recorded is not None else None
+    if reference is not None:
+        reference.check_overlap(pipeline.frame_clock)
     if out_log is not None:
         write_log(out_log, sent)
     duration = float(last - first) if first is not None and last is not None else 0.0
@@ -243,6 +248,8 @@ def run_replay(
             {"record": r.record, "line": r.line, "reason": r.reason}
             for r in log_frames.skipped[:20]
         ]
+    if reference is not None:
+        result["reference"] = reference.summary()
     if realtime:
         result["realtime"] = True
     if bus is not None and monitor is not None:
@@ -269,6 +276,7 @@ def replay_log(
     realtime: bool = False,
     bus: can.BusABC | None = None,
     phase: Callable[[str], None] | None = None,
+    reference: ReferenceOptions | None = None,
 ) -> dict[str, Any]:
     """``vehicle-stack replay LOG``: the config, the inputs (options, then the log's
     manifest) and ``run_replay``; the one function behind ``replay``, ``demo`` and each
@@ -276,6 +284,7 @@ def replay_log(
     read_log(log)  # a missing or empty log is reported before anything else
     config = load_config(config_path)
     inputs = resolve_inputs(log, config, profile, map_path, route_path, plan_path)
+    ref = load_reference(reference, config, inputs, inputs.files["map"])
     return run_replay(
         inputs,
         config,
@@ -286,4 +295,5 @@ def replay_log(
         realtime=realtime,
         bus=bus,
         phase=phase,
+        reference=ref,
     )

@@ -24,6 +24,7 @@ def main(argv: list[str]) -> int:
         sys.path.insert(0, str(repo))
     from vehicle_stack.io.map_files import save_grade_map
     from vehicle_stack.maps.builder import map_from_track
+    from vehicle_stack.maps.grade_map import GradeMap
     from vehicle_stack.maps.tracks import load_track
 
     shared = Path(argv[1]) if len(argv) > 1 else repo.parent / "shared" / "data"
@@ -34,7 +35,8 @@ def main(argv: list[str]) -> int:
         lat, lon, alt, spacing_m=SPACING_M, smoothing_m=SMOOTHING_M, distance="sphere"
     )
     out = HERE / "omaha_nds15.csv"
-    save_grade_map(out, road)
+    # the bundled file has no lat_deg/lon_deg columns (map build writes them): kept so
+    save_grade_map(out, GradeMap(road.s_m, road.altitude_m, road.grade))
     print(f"{out}: {len(road.s_m)} samples, {road.length_m:.0f} m")
     return 0
 
