@@ -58,15 +58,13 @@ class ReferenceTrack:
 def load_reference_track(path: PathLike) -> ReferenceTrack:
     """Read a GPX (its points with a ``<time>``) or a CSV reference."""
     p = Path(path)
-    track = _load_gpx(p) if is_gpx(p) else _load_csv(p)
-    bad = np.flatnonzero(np.diff(track.t_s) < 0.0)
-    if bad.size:
-        i = int(bad[0]) + 1
-        raise InputError(
-            f"{path}: non-monotonic times ({track.t_s[i]!r} after {track.t_s[i - 1]!r} at "
-            f"fix {i + 1})"
-        )
-    return track
+    return _load_gpx(p) if is_gpx(p) else _load_csv(p)
+
+
+def _first_back(t: FloatArray) -> int | None:
+    """The first time before its predecessor (None: non-decreasing)."""
+    bad = np.flatnonzero(np.diff(t) < 0.0)
+    return int(bad[0]) + 1 if bad.size else None
 
 
 def _load_csv(path: Path) -> ReferenceTrack:
@@ -76,6 +74,11 @@ def _load_csv(path: Path) -> ReferenceTrack:
     if not table.rows:
         raise InputError(f"{path}: no data rows")
     t = table.column("t_s")
+    i = _first_back(t)
+    if i is not None:
+        raise InputError(
+            f"{table.at(i)}: non-monotonic times (t_s {float(t[i])!r} after {float(t[i - 1])!r})"
+        )
     if table.has("s_m"):
         return ReferenceTrack(str(path), t, s_m=table.column("s_m", allow_blank=True))
     try:
@@ -101,9 +104,16 @@ def _load_gpx(path: Path) -> ReferenceTrack:
     timed = [p for p in points if p.time is not None]
     if not timed:
         raise InputError(f"{path}: no times (no point has a <time>)")
+    t = np.array([_epoch_s(p.time) for p in timed if p.time is not None], dtype=float)
+    i = _first_back(t)
+    if i is not None:
+        raise InputError(
+            f"{path}: non-monotonic times (timed point {i + 1} at {timed[i].time} after "
+            f"{timed[i - 1].time})"
+        )
     return ReferenceTrack(
         str(path),
-        np.array([_epoch_s(p.time) for p in timed if p.time is not None], dtype=float),
+        t,
         lat_deg=np.array([p.latitude for p in timed], dtype=float),
         lon_deg=np.array([p.longitude for p in timed], dtype=float),
         untimed=len(points) - len(timed),
