@@ -472,9 +472,11 @@ def test_csv_round_trip(tmp_path: Path) -> None:
     path = tmp_path / "map.csv"
     save_grade_map(path, m)
     lines = path.read_text().splitlines()
-    assert lines[0] == "s_m,altitude_m,grade"
+    assert lines[0] == "s_m,altitude_m,grade,lat_deg,lon_deg"  # built from a track
     assert len(lines) == len(m.s_m) + 1
     back = load_grade_map(path)
+    assert back.lat_deg is not None and m.lat_deg is not None
+    np.testing.assert_allclose(back.lat_deg, m.lat_deg, atol=5e-9)
     np.testing.assert_allclose(back.s_m, m.s_m, atol=5e-5)
     np.testing.assert_allclose(back.altitude_m, m.altitude_m, atol=5e-5)
     np.testing.assert_allclose(back.grade, m.grade, atol=5e-9)
