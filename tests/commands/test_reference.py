@@ -185,3 +185,21 @@ def test_bad_reference_files_are_exit_2_naming_the_file(drive: Drive, tmp_path: 
     run = drive.run("--reference", str(apart))
     assert run.rc == 2 and run.err.count("\n") == 1
     assert f"{apart}: no overlap with the log" in run.err
+
+
+def test_run_takes_the_reference_options_and_refuses_a_profile_without_one() -> None:
+    run = run_cli(
+        [
+            "run",
+            "-i",
+            "virtual",
+            "-c",
+            "vs-ref",
+            "--profile",
+            "hyundai_genesis",
+            "--reference",
+            "bus",
+        ]
+    )
+    assert run.rc == 2 and run.err.count("\n") == 1
+    assert "--reference bus: profile 'hyundai_genesis'" in run.err
