@@ -57,8 +57,13 @@ def test_a_position_goes_to_the_along_track_s_and_its_cross_track_distance() -> 
     assert on.cross_track_m == pytest.approx(7.0, abs=0.01)
     corner = proj.project(*offset(*offset(LAT0, LON0, 0.0, 1000.0), 90.0, 300.0))
     assert corner.s_m == pytest.approx(1.02 * 1300.0, abs=0.02)  # along, not straight-line
-    beyond = proj.project(*offset(LAT0, LON0, 180.0, 100.0))  # before the map's start
-    assert beyond.s_m == 0.0 and beyond.cross_track_m == pytest.approx(100.0, abs=0.01)
+    assert on.beyond_end_m == 0.0 and on.on_map(30.0) and not on.on_map(5.0)
+    # 20 m before the map's start, on the road's line: near its end, but off the map
+    before = proj.project(*offset(LAT0, LON0, 180.0, 20.0))
+    assert before.s_m == 0.0 and before.cross_track_m == pytest.approx(20.0, abs=0.01)
+    assert before.beyond_end_m == pytest.approx(20.0, abs=0.01) and not before.on_map(30.0)
+    jitter = proj.project(*offset(LAT0, LON0, 180.0, 0.5))  # GNSS noise at the start
+    assert jitter.on_map(30.0)
 
 
 def test_continuity_keeps_a_hairpin_s_return_leg_where_the_road_passes_near_itself() -> None:

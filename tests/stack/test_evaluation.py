@@ -143,6 +143,7 @@ def test_bus_gnss_fixes_are_gated_projected_and_counted() -> None:
     ref.push(GnssFix(1.0, 56.1, float(lon[20]), valid=False, accuracy_m=1.0))
     ref.push(GnssFix(1.1, 56.1, float(lon[20]), accuracy_m=87.0))  # flagged valid, 87 m
     ref.push(GnssFix(1.2, 56.1 + 0.0009, float(lon[20])))  # 100 m north: off the map
+    ref.push(GnssFix(1.25, 56.1, 2 * float(lon[0]) - float(lon[4])))  # 20 m before its start
     ref.push(GnssFix(1.3, 56.1 + 0.0001, float(lon[40]), accuracy_m=2.0))  # 11 m north
     ref.push(ReferencePosition(1.4, math.nan, math.nan))  # no position
     ref.push(GnssFix(9.0, 56.1, float(lon[90])))  # due after the log's end
@@ -150,8 +151,8 @@ def test_bus_gnss_fixes_are_gated_projected_and_counted() -> None:
     (m,) = ref.due(clock_at(1.6))
     assert m.t == pytest.approx(1.5) and m.s_m == pytest.approx(200.0, abs=0.5)
     summary = ref.summary()
-    assert summary["dropped"] == {"accuracy": 1, "invalid": 2, "off_map": 1, "outside_log": 1}
-    assert summary["fixes"] == 6 and summary["used"] == 1
+    assert summary["dropped"] == {"accuracy": 1, "invalid": 2, "off_map": 2, "outside_log": 1}
+    assert summary["fixes"] == 7 and summary["used"] == 1
     assert summary["cross_track_m"]["max"] == pytest.approx(11.1, abs=0.1)
     file_ref = Reference(ReferenceOptions("ref.csv"), ReferenceConfig(), s_track([T0], [0]))
     file_ref.push(GnssFix(0.0, 56.1, 10.2))  # the file is the reference: the bus is ignored
@@ -230,11 +231,14 @@ def test_the_canedge_gnss_on_the_bus_is_gated_and_projected(tmp_path: Path) -> N
     clock.advance(fixes[-1].t)
     kept = ref.due(clock)
     summary = ref.summary()
-    assert summary["used"] == len(kept) == len(good)  # every good fix lies on its own map
+    # every good fix lies on its own map, but for the last metres: the map's 5 m grid
+    # ends up to a step short of the track (past its end: off the map)
+    assert summary["used"] == len(kept) >= len(good) - 2
+    assert summary["dropped"].get("off_map", 0) == len(good) - len(kept)
     assert summary["dropped"]["invalid"] > 0 and summary["dropped"]["accuracy"] > 0
     assert summary["cross_track_m"]["rms"] < 1.0
     s = np.array([m.s_m for m in kept])
-    assert s[-1] == pytest.approx(gm.s_max, abs=10.0)
+    assert s[-1] == pytest.approx(gm.s_max, abs=20.0)  # a fix a second, a step of grid
     assert np.all(np.diff(s) > -5.0)  # along the road: no jumps back
 
 

@@ -8,7 +8,8 @@ interpolated (the map's own s, its altitude included, not the plane's distance).
 continuity: given the previous fix's s, the search is first restricted to the part of the
 road a car can have covered since (so a road passing near itself does not make the
 position jump); only when nothing there is within ``max_cross_m`` is the whole map
-searched (after a long gap).
+searched (after a long gap). A position past the map's first or last point along the road
+is off the map, however near the end point (``Projected.on_map``).
 
 Pure: arrays in, numbers out.
 """
@@ -29,14 +30,23 @@ from vehicle_stack.maps.grade_map import FloatArray
 MAX_SPEED_MPS = 70.0
 #: The continuity window is at least this wide either side of the previous s (m).
 MIN_WINDOW_M = 50.0
+#: A position farther than this past the map's first or last point, along the road, is
+#: off the map (its s would be clamped to the end: a start there would be wrong by as much).
+END_TOLERANCE_M = 1.0
 
 
 @dataclass(frozen=True, slots=True)
 class Projected:
-    """A position on the map: its s (m) and its distance off the polyline (m)."""
+    """A position on the map: its s (m), its distance off the polyline (m), and how far it
+    lies past the map's first or last point along the end segment (m; 0 within the map)."""
 
     s_m: float
     cross_track_m: float
+    beyond_end_m: float = 0.0
+
+    def on_map(self, max_cross_m: float) -> bool:
+        """Within ``max_cross_m`` of the polyline and not past its ends."""
+        return self.cross_track_m <= max_cross_m and self.beyond_end_m <= END_TOLERANCE_M
 
 
 class MapProjection:
@@ -81,7 +91,7 @@ class MapProjection:
             hi = min(int(np.searchsorted(self.s_m, near_s + window)) + 1, len(self._ds))
             if lo < hi:
                 near = self._nearest(px, py, lo, hi)
-                if near.cross_track_m <= max_cross_m:
+                if near.on_map(max_cross_m):
                     return near
         return self._nearest(px, py, 0, len(self._ds))
 
@@ -90,9 +100,12 @@ class MapProjection:
         ax, ay = self._ax[lo:hi], self._ay[lo:hi]
         dx, dy, len2 = self._dx[lo:hi], self._dy[lo:hi], self._len2[lo:hi]
         with np.errstate(invalid="ignore", divide="ignore"):
-            u = np.where(len2 > 0.0, ((px - ax) * dx + (py - ay) * dy) / len2, 0.0)
-        u = np.clip(u, 0.0, 1.0)
+            along = np.where(len2 > 0.0, ((px - ax) * dx + (py - ay) * dy) / len2, 0.0)
+        u = np.clip(along, 0.0, 1.0)
         d2: FloatArray = (ax + u * dx - px) ** 2 + (ay + u * dy - py) ** 2
         i = int(np.argmin(d2))
         k = lo + i
-        return Projected(float(self.s_m[k] + u[i] * self._ds[k]), math.sqrt(float(d2[i])))
+        beyond = 0.0
+        if (k == 0 and along[i] < 0.0) or (k == len(self._ds) - 1 and along[i] > 1.0):
+            beyond = float(abs(along[i] - u[i])) * math.sqrt(float(len2[i]))
+        return Projected(float(self.s_m[k] + u[i] * self._ds[k]), math.sqrt(float(d2[i])), beyond)

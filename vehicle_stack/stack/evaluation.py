@@ -101,7 +101,8 @@ class Reference:
     ``ReferencePosition`` on the map's s. Dropped fixes are counted by reason:
     ``invalid`` (flagged invalid, or no position), ``accuracy`` (the bus's accuracy worse
     than ``max_accuracy_m``), ``off_map`` (farther than ``max_cross_track_m`` off the map's
-    polyline), ``outside_log`` (a file's fixes before the first frame or after the last)."""
+    polyline, or past its ends), ``outside_log`` (a file's fixes before the first frame or
+    after the last)."""
 
     def __init__(
         self,
@@ -204,7 +205,7 @@ class Reference:
         p = self.projection.project(
             fix.lat_deg, fix.lon_deg, near, dt_s, self.config.max_cross_track_m
         )
-        if p.cross_track_m > self.config.max_cross_track_m:
+        if not p.on_map(self.config.max_cross_track_m):
             self.dropped["off_map"] += 1
             return None
         self._cross_sq += p.cross_track_m**2
