@@ -16,10 +16,14 @@ from geographiclib.geodesic import Geodesic
 
 from tests.conftest import SimulatedLog, run_cli
 from vehicle_stack.can.codec import Codec
-from vehicle_stack.can.profile import load_profile
+from vehicle_stack.can.profile import PROFILE_DIR, load_profile
+from vehicle_stack.config import Config
+from vehicle_stack.errors import InputError
 from vehicle_stack.io.logs import read_log, write_log
 from vehicle_stack.io.map_files import load_grade_map, save_grade_map
 from vehicle_stack.maps.grade_map import GradeMap
+from vehicle_stack.stack.build import StackInputs, load_reference
+from vehicle_stack.stack.evaluation import BUS, ReferenceOptions
 
 FRAMES = 5000  # the first 31 s of the seed-7 paper-sim drive
 
@@ -203,3 +207,24 @@ def test_run_takes_the_reference_options_and_refuses_a_profile_without_one() -> 
     )
     assert run.rc == 2 and run.err.count("\n") == 1
     assert "--reference bus: profile 'hyundai_genesis'" in run.err
+
+
+def test_a_gnss_bus_reference_needs_a_map_with_positions(tmp_path: Path) -> None:
+    text = (PROFILE_DIR / "vehicle_stack.toml").read_text()
+    text = text.replace('"../vehicle_stack.dbc"', f'"{PROFILE_DIR.parent / "vehicle_stack.dbc"}"')
+    gnss = 'latitude = "REF_DISTANCE"\nlongitude = "REF_SPEED"\n'
+    text = text.replace('distance = "REF_DISTANCE"\nspeed = "REF_SPEED"\n', gnss)
+    (tmp_path / "gnss.toml").write_text(text)
+    codec = Codec(load_profile(str(tmp_path / "gnss.toml")))
+    bus = ReferenceOptions(BUS)
+    with pytest.raises(InputError, match=r"^bus: a latitude/longitude reference .* give --map"):
+        load_reference(bus, Config(), StackInputs(codec), None)
+    plain = GradeMap(np.array([0.0, 5.0]), np.zeros(2), np.zeros(2))
+    with pytest.raises(InputError, match=r"^m\.csv: no lat_deg,lon_deg columns"):
+        load_reference(bus, Config(), StackInputs(codec, plain), "m.csv")
+    placed = GradeMap(
+        np.array([0.0, 5.0]), np.zeros(2), np.zeros(2), np.full(2, 56.1), [10.2, 10.2001]
+    )
+    ref = load_reference(bus, Config(), StackInputs(codec, placed), "m.csv")
+    assert ref is not None and ref.projection is not None
+    assert load_reference(None, Config(), StackInputs(codec, placed), "m.csv") is None
