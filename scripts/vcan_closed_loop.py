@@ -12,7 +12,8 @@ scripts/vcan_vm.sh (Debian's kernel under QEMU TCG, one boot for both parts). In
    `vehicle-stack vehicle --to-s STRETCH_M` on vcan0: the plant and sensors answering
    the stack's force commands until the car passes the end of the stretch.
 
-`run` starts before the sender each time, so every frame sent must reach it. Before it
+Each process is forked from this script's one Python in the guest after its imports
+(`guest`). `run` starts before the sender each time, so every frame sent must reach it. Before it
 is stopped it is left to catch up: under TCG the stack handles fewer frames a second
 than the bus carries and the rest wait in its socket (16 MB receive buffers, so that the
 kernel drops none).
@@ -20,7 +21,8 @@ kernel drops none).
 Checked on candump's record (`checks`): the frames the senders sent are those on the
 bus (play: the log's, in order), every frame on the bus reached `run` and was used,
 every command frame decodes with a valid checksum and a consecutive rolling counter, the
-car reached the end of the stretch on commands all applied. Measured (`figures`): the
+car reached the end of the stretch applying every command it got, all TRACKING (no safe
+fallback), both processes exit 0. Measured (`figures`): the
 energy against `simulate --closed-loop`'s loop (`run_closed_loop`) on the same stretch
 and inputs, computed here on the host; the vehicle's pacing (plant time against wall
 time, late steps, worst lag); the stack's lag behind the bus (its loop latency: a
@@ -64,7 +66,6 @@ PLAY_S = 10.0  # of paper-sim.log played
 SCENARIO, SEED, STRETCH_M = "urban-12km", 0, 250.0  # tests/system/test_vehicle_on_a_bus.py's
 MAX_PLANT_S = 180.0
 STACK_IDS = (0x200, 0x300)  # the stack's command and status frames
-CMD = "VS_FORCE_CMD"
 
 
 def prepare(out: Path) -> list[can.Message]:
@@ -235,7 +236,9 @@ def commands_on_bus(frames: list[can.Message]) -> dict[str, Any]:
     """Every command frame on the bus decoded as a receiver would: checksum, rolling
     counter (a repeat is rejected, a jump counted), the mode."""
     codec = Codec(load_profile("vehicle_stack"))
-    rx = codec.checks_of(CMD)
+    cmd = codec.profile.command
+    assert cmd is not None
+    rx = codec.checks_of(cmd.message)
     checks = RxChecks()
     rejected: Counter[str] = Counter()
     modes: Counter[str] = Counter()
@@ -249,11 +252,11 @@ def commands_on_bus(frames: list[can.Message]) -> dict[str, Any]:
         except Rejected as r:
             rejected[r.reason] += 1
             continue
-        mode = CommandMode(int(values["MODE"]))
+        mode = CommandMode(int(values[cmd.mode]))
         modes[mode.name] += 1
         if mode != CommandMode.TRACKING:
             not_tracking.append(i)
-        forces.append(values["FORCE_CMD"])
+        forces.append(values[cmd.force])
     return {
         "frames": len(cmds),
         "valid": len(cmds) - sum(rejected.values()),
