@@ -69,20 +69,35 @@ class TelemetryConfig:
             raise ValueError("flush_s must be <= 1 (kill -9 loses at most a second)")
 
 
+AUTO_PROFILE = "auto"  # the profile by fingerprint (can/fingerprint.py)
+LIVE_PROFILE = "vehicle_stack"  # what ``auto`` means live: the stack's own bus
+
+
 @dataclass(frozen=True)
 class Config:
-    profile: str = "vehicle_stack"
+    # a profile name or .toml path; "auto": a replay picks it by the log's fingerprint (a
+    # log's manifest or --profile first), a live run takes LIVE_PROFILE
+    profile: str = AUTO_PROFILE
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     mpc: MpcConfig = field(default_factory=MpcConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
     monitor: MonitorConfig = field(default_factory=MonitorConfig)  # input-health checks
-    vehicle_id: str = "sim"
-    status_period_s: float = 1.0
+    # key expressions vehicle/<vehicle_id>/<topic>; "": the profile's name
+    vehicle_id: str = ""
+    status_period_s: float = 1.0  # status frame and health message
+    # the estimate topic, from the first wheel speed on, with or without control
+    estimate_rate_hz: float = 10.0
 
     def __post_init__(self) -> None:
-        require_positive(self, "status_period_s")
+        require_positive(self, "status_period_s", "estimate_rate_hz")
+        if "/" in self.vehicle_id or "*" in self.vehicle_id:
+            raise ValueError("vehicle_id must not contain '/' or '*' (one key segment)")
+
+    def topic_id(self, profile_name: str) -> str:
+        """The vehicle id of the key expressions: the config's, else the profile's name."""
+        return self.vehicle_id or profile_name
 
 
 def load_config(path: Path | None) -> Config:

@@ -263,3 +263,65 @@ def test_every_frame_is_used_or_rejected_with_its_reason(
         "timestamp_backwards": 1,
     }
     assert out == _commands_of(clean)
+
+
+def _published(
+    pipeline: Pipeline,
+    frames: list[can.Message],
+    sent: list[tuple[float, int, bytes]] | None = None,
+) -> dict[str, list[float]]:
+    """The times (s on the stack's clock) of what the pipeline publishes, by topic;
+    ``sent``: gets the frames it sends."""
+    from vehicle_stack.telemetry.schemas import to_payload
+
+    out: dict[str, list[float]] = {}
+    pipeline.publish = lambda topic, msg: out.setdefault(topic, []).append(to_payload(msg)["t"])
+    for f in frames:
+        for m in pipeline.process(f):
+            if sent is not None:
+                sent.append((m.timestamp, m.arbitration_id, bytes(m.data)))
+    return out
+
+
+@pytest.mark.parametrize("rate_hz", [10.0, 4.0])
+def test_the_estimate_comes_at_its_rate_from_the_first_wheel_speed_without_control(
+    codec: Codec, paper_references: References, rate_hz: float
+) -> None:
+    """Localization only (no command message, or no route): the estimate at the configured
+    rate from the first wheel speed on, the health at 1 Hz from the first frame, no
+    command; the status frame only where the profile has one."""
+    config = Config(estimate_rate_hz=rate_hz)
+    no_command = replace(codec.profile, command=None, status=None)
+    for pipeline in (
+        make_pipeline(config, Codec(no_command), paper_references),
+        make_pipeline(config, codec, None),
+    ):
+        frames = synthetic(codec, 6.0, wheels_from_s=1.5)
+        published = _published(pipeline, frames)
+        first_wheel = 1.503
+        est = np.array(published["estimate"])
+        ticks = first_wheel + np.arange(est.size) / rate_hz
+        assert est.size == int((6.0 - 0.01 - first_wheel) * rate_hz) + 1
+        assert np.all(est >= ticks - 1e-6) and np.all(est < ticks + 0.01)
+        assert published["health"] == pytest.approx([0.0, 1.0, 2.0, 3.0, 4.0, 5.0], abs=1e-6)
+        assert "command" not in published and pipeline.n_commands == 0
+        assert pipeline.status_frames == (6 if pipeline.codec.profile.status else 0)
+
+
+def test_with_control_the_estimate_keeps_its_own_rate(
+    codec: Codec, paper_references: References
+) -> None:
+    """Control at 5 Hz, the estimate at 10 Hz: each estimate once, on its own schedule
+    (the command path publishes none), and the command frames as without telemetry."""
+    frames = synthetic(codec, 4.0)
+    quiet = make_pipeline(Config(), codec, paper_references)
+    loud = make_pipeline(Config(), codec, paper_references)
+    sent: list[tuple[float, int, bytes]] = []
+    published = _published(loud, frames, sent)
+    assert sent == [
+        (m.timestamp, m.arbitration_id, bytes(m.data)) for f in frames for m in quiet.process(f)
+    ]
+    est = np.array(published["estimate"])
+    assert est.size == 40 and len(set(est.round(6))) == est.size
+    assert np.diff(est) == pytest.approx(0.1, abs=0.011)
+    assert len(published["command"]) == len(published["reference"]) == loud.n_commands == 20

@@ -79,7 +79,7 @@ def _panels_in(node: Any) -> Iterator[str]:
 def test_foxglove_layout_plots_fields_of_the_schemas() -> None:
     layout = json.loads(LAYOUT.read_text())
     assert sorted(_panels_in(layout["layout"])) == sorted(layout["configById"])
-    topics = {key_expr(Config().vehicle_id, t): t for t in SCHEMAS}
+    topics = {key_expr(Config().topic_id("vehicle_stack"), t): t for t in SCHEMAS}
     paths = layout_paths()
     assert len(paths) >= 20
     for topic, field in paths:

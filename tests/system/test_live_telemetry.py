@@ -42,7 +42,7 @@ def _live_loop_latency(
         telemetry=TelemetryConfig(listen=(endpoint,)),
         status_period_s=1000.0,  # the health never takes the latency window: all samples
     )
-    pub = make_publisher(config)
+    pub = make_publisher(config, "vehicle_stack")
     assert pub is not None
     proc = None
     out = tmp_path / f"{recorder}.mcap"

@@ -26,8 +26,8 @@ def test_replay_record_holds_every_published_message(
     assert result["mcap"] == str(out)
     assert rec["messages"] == rec["published"] == len(list(read_mcap(out))) > 0
     assert rec["publish_dropped"] == rec["recorder_dropped"] == 0
-    assert {k.removeprefix("vehicle/sim/") for k in rec["topics"]} >= DESIGN_TOPICS
-    assert rec["topics"]["vehicle/sim/command"] == result["control"]["commands"]
+    assert {k.removeprefix("vehicle/vehicle_stack/") for k in rec["topics"]} >= DESIGN_TOPICS
+    assert rec["topics"]["vehicle/vehicle_stack/command"] == result["control"]["commands"]
     # telemetry does not change what the stack does
     assert result["commands_sha256"] == paper_replay.result["commands_sha256"]
 

@@ -54,7 +54,7 @@ def _recorder_first(
         procs.append(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True))
         time.sleep(2.0)  # the recorder is up, retrying its connection to the stack
     config = Config(telemetry=TelemetryConfig(listen=(endpoint,), cache_samples=cache))
-    pub = make_publisher(config)
+    pub = make_publisher(config, "vehicle_stack")
     assert pub is not None
     waited = pub.wait_subscribers(wait_s)  # as run does before control starts
     pipeline = make_pipeline(config, codec, refs)

@@ -35,10 +35,10 @@ def test_missing_peer_and_full_queue_never_block() -> None:
 
 def test_telemetry_can_be_turned_off(tmp_path: Path) -> None:
     off = Config(telemetry=TelemetryConfig(enabled=False))
-    assert make_publisher(off) is None
+    assert make_publisher(off, "t") is None
     # the health log still works without Zenoh: one JSON line per health message
     log = tmp_path / "health.jsonl"
-    only_log = make_publisher(off, log)
+    only_log = make_publisher(off, "t", log)
     assert only_log is not None and only_log.query("vehicle/**") == []
     only_log.publish("health", {"t": 1.5, "state": "RUNNING"})
     only_log.publish("measurement/imu", Acceleration(1.5, 0.0))  # not a health topic
@@ -56,8 +56,8 @@ def test_telemetry_can_be_turned_off(tmp_path: Path) -> None:
         }
     ]
     with pytest.raises(InputError, match="health log"):
-        make_publisher(off, tmp_path / "no" / "such" / "dir" / "h.jsonl")
+        make_publisher(off, "t", tmp_path / "no" / "such" / "dir" / "h.jsonl")
     tel = TelemetryConfig(listen=(free_tcp_endpoint(),))
-    pub = make_publisher(Config(telemetry=tel))
+    pub = make_publisher(Config(telemetry=tel), "t")
     assert pub is not None
     pub.close()

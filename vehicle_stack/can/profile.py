@@ -82,6 +82,9 @@ class Profile:
     reference: ReferenceSignals | None = None
     command: CommandSignals | None = None
     status: StatusSignals | None = None
+    # hex id -> length of the frames a real bus of this car carries, as openpilot's
+    # fingerprints: what ``--profile auto`` matches a log on (can/fingerprint.py)
+    fingerprint: dict[str, int] = field(default_factory=dict)
     path: str = ""  # the file it was read from (set by load_profile)
 
     def dbc_paths(self) -> list[Path]:

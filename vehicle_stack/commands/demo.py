@@ -9,7 +9,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vehicle_stack.commands._options import add_json
-from vehicle_stack.commands.replay import add_replay_options, frames_progress, replay_json
+from vehicle_stack.commands.replay import (
+    add_replay_options,
+    frames_progress,
+    replay_json,
+    say_what_ran,
+)
 
 if TYPE_CHECKING:
     from vehicle_stack.commands import Subparsers
@@ -45,6 +50,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
             drive = f"{log_path.name}, profile {result['profile']}"
             report = make_report(record, out / "report.png", drive, open_loop=True)
             result["report"] = report["out"]
+    say_what_ran(result)
     summary = out / "summary.json"
     summary.write_text(json.dumps(result, indent=2) + "\n")
     result["summary"] = str(summary)

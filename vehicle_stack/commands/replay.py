@@ -5,6 +5,7 @@ on a bus. Its options and its JSON are ``demo``'s too (``add_replay_options``,
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -75,6 +76,15 @@ def replay_json(
     )
 
 
+def say_what_ran(result: dict[str, Any]) -> None:
+    """stderr, one line each, with or without --json: what ran and, when something did
+    not (or a warning), what did not and why (nothing when everything ran)."""
+    ran = result["ran"]
+    if ran["lines"]:
+        for line in (ran["summary"], *ran["lines"]):
+            print(f"vehicle-stack: {line}", file=sys.stderr, flush=True)
+
+
 def frames_progress(desc: str, log_path: Path) -> Progress:
     """A progress over the log's frames on stderr (the total from its manifest)."""
     from vehicle_stack.io.progress import Progress
@@ -97,7 +107,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     bus = open_bus_from_args(args) if named else None
     try:
         with frames_progress("replay", log_path) as progress:
-            return replay_json(
+            result = replay_json(
                 args,
                 log_path,
                 realtime=args.realtime,
@@ -105,6 +115,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 progress=progress.update_to,
                 phase=progress.phase,
             )
+        say_what_ran(result)
+        return result
     finally:
         if bus is not None:
             bus.shutdown()

@@ -42,20 +42,31 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     import time
 
     from vehicle_stack.can.bus import BusMonitor, link_probe
-    from vehicle_stack.config import load_config
+    from vehicle_stack.config import AUTO_PROFILE, LIVE_PROFILE, load_config
     from vehicle_stack.io.progress import StatusLine
     from vehicle_stack.stack.build import build_pipeline, load_inputs
     from vehicle_stack.stack.live import bus_health, run_loop, stop_on_signals
+    from vehicle_stack.stack.what_ran import before_run
     from vehicle_stack.telemetry.publisher import make_publisher
 
     config = load_config(Path(args.config) if args.config else None)
+    profile = args.profile or config.profile
+    if profile == AUTO_PROFILE:  # a live bus is not fingerprinted (yet): the stack's own
+        profile = LIVE_PROFILE
+        print(
+            f"vehicle-stack: profile auto: {LIVE_PROFILE} (a live run does not fingerprint "
+            "the bus; --profile names the car)",
+            file=sys.stderr,
+            flush=True,
+        )
     inputs = load_inputs(
-        args.profile or config.profile,
+        profile,
         Path(args.map) if args.map else None,
         Path(args.route) if args.route else None,
         Path(args.plan) if args.plan else None,
     )
-    publisher = make_publisher(config, Path(args.health_log) if args.health_log else None)
+    health_log = Path(args.health_log) if args.health_log else None
+    publisher = make_publisher(config, config.topic_id(inputs.codec.profile.name), health_log)
     if publisher is not None:
         _wait_for_subscribers(publisher, config.telemetry.wait_subscribers_s)
     try:
@@ -72,9 +83,13 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         history=LIVE_HISTORY,
         bus_health=bus_health(monitor),
     )
+    if publisher is not None:  # telemetry times in the frames' own time base too
+        publisher.time_base_us = lambda: pipeline.frame_clock.t0_us
     stop = threading.Event()
     stop_on_signals(stop)
     print(f"vehicle-stack: running on {bus_label(args)}", file=sys.stderr, flush=True)
+    for line in before_run(pipeline):
+        print(f"vehicle-stack: {line}", file=sys.stderr, flush=True)
 
     def counts() -> dict[str, Any]:
         return {

@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import can
 
-from vehicle_stack.can.codec import Codec, Rejected
+from vehicle_stack.can.codec import Codec, Rejected, RxMessage
 from vehicle_stack.can.rx_checks import RxChecks
 from vehicle_stack.config import Config
 from vehicle_stack.control.mpc import TrackingMpc
@@ -89,10 +89,14 @@ class Pipeline:
         self.health_windows = HealthWindows(bus_health)
         self.next_control: float | None = None
         self.next_status: float | None = None
+        self.next_estimate: float | None = None
+        self._estimate_period = 1.0 / config.estimate_rate_hz
         self.last_wheel_t = -math.inf
         self.frames = 0
         self.used = 0
         self.rejected: Counter[str] = Counter()
+        # frames of the profile's messages rejected after the id lookup, by message name
+        self.rejected_by_message: Counter[str] = Counter()
         self.commands: deque[ForceCommand] | list[ForceCommand] = (
             deque(maxlen=history) if history else []
         )
@@ -134,6 +138,7 @@ class Pipeline:
             return self._tick(self.clock) if decision.step is Step.JUMP else []
         t = decision.t
         self.monitor.frame_time(t, clock)
+        rx: RxMessage | None = None
         try:
             rx = self.codec.lookup(frame)
             values = self.codec.decode(rx, frame.data)
@@ -141,6 +146,8 @@ class Pipeline:
             measurements = self.codec.measurements(rx, t, values)
         except Rejected as r:
             self.rejected[r.reason] += 1
+            if rx is not None:
+                self.rejected_by_message[rx.name] += 1
             self.monitor.rejected(r.reason, clock)
             return self._tick(clock) if clock > -math.inf else []
         self.frame_clock.advance(t)  # only a frame that passed its checks moves it
@@ -186,8 +193,9 @@ class Pipeline:
     def _tick(self, t: float) -> list[can.Message]:
         out: list[can.Message] = []
         ts = self.config.mpc.ts_s
-        # Control starts once the estimator has its first wheel speed.
-        if self.references is not None and self._cmd is not None and self.last_wheel_t > -math.inf:
+        started = self.last_wheel_t > -math.inf  # the estimator has its first wheel speed
+        # Control runs only where it can: with a route and the profile's command message.
+        if started and self.references is not None and self._cmd is not None:
             if self.next_control is None:
                 self.next_control = t
             if t >= self.next_control:
@@ -195,12 +203,23 @@ class Pipeline:
                 self.next_control += ts
                 if self.next_control <= t:  # fell behind (gap): resynchronize
                     self.next_control = t + ts
-        if self._status is not None:
-            if self.next_status is None:
-                self.next_status = t
-            if t >= self.next_status:
+        if started and self.publish is not None:  # the estimate, with or without control
+            if self.next_estimate is None:
+                self.next_estimate = t
+            if t >= self.next_estimate:
+                est = self.estimator.estimate(t)
+                self.publish("estimate", estimate_message(est, self.estimator))
+                self.next_estimate += self._estimate_period
+                if self.next_estimate <= t:
+                    self.next_estimate = t + self._estimate_period
+        if self.next_status is None:
+            self.next_status = t
+        if t >= self.next_status:  # the status frame (if the profile has one) and health
+            if self._status is not None:
                 out.append(self._status_frame(t))
-                self.next_status = max(self.next_status + self.config.status_period_s, t)
+            if self.publish is not None:
+                self.publish("health", self.health(t))
+            self.next_status = max(self.next_status + self.config.status_period_s, t)
         return out
 
     def _control(self, t: float) -> can.Message:
@@ -222,7 +241,6 @@ class Pipeline:
         self.commands.append(cmd)
         self.n_commands += 1
         if self.publish is not None:  # stage messages (to JSON off the control thread)
-            self.publish("estimate", estimate_message(est, self.estimator))
             self.publish("reference", reference_message(est.t, s, v_ref, preview))
             self.publish("command", command_message(cmd, self.config.vehicle))
         return self._command_frame(t, u, mode, v_ref)
@@ -268,8 +286,6 @@ class Pipeline:
             st.s_est: max(self.estimator.estimate(t).s_m, 0.0),
         }
         self.status_frames += 1
-        if self.publish is not None:
-            self.publish("health", self.health(t))
         counter = self.status_frames - 1
         return self.codec.frame(st.message, values, counter, self.frame_clock.log_time(t))
 

@@ -15,13 +15,15 @@ import can
 import numpy as np
 
 from vehicle_stack.can.bus import BusMonitor, link_probe, send_frames
-from vehicle_stack.config import Config, load_config
+from vehicle_stack.can.fingerprint import Fingerprint, bundled_candidates, fingerprint
+from vehicle_stack.config import AUTO_PROFILE, Config, load_config
 from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.io.logs import log_stem, read_log, write_log
 from vehicle_stack.model.vehicle import traction_energy_kwh
 from vehicle_stack.stack.build import StackInputs, build_pipeline, load_inputs
 from vehicle_stack.stack.clock import MAX_GAP_S, FrameClock, valid_timestamp
+from vehicle_stack.stack.what_ran import ran_block
 
 
 def manifest_path(log: Path) -> Path:
@@ -48,8 +50,9 @@ class ReplayInputs(StackInputs):
     """The stack's inputs for a log, and the log."""
 
     log: Path
-    profile: str  # as given (a name or a path)
+    profile: str  # as given (a name or a path), or the fingerprint's pick
     files: dict[str, str | None]  # where map, route and plan came from (None: not given)
+    fingerprint: Fingerprint | None = None  # how ``auto`` picked the profile
 
 
 def resolve_inputs(
@@ -59,8 +62,11 @@ def resolve_inputs(
     map_path: Path | None = None,
     route_path: Path | None = None,
     plan_path: Path | None = None,
+    skip_bad: bool = False,
 ) -> ReplayInputs:
-    """Explicit options first, then the log's manifest, then nothing."""
+    """Explicit options first, then the log's manifest, then nothing; the profile last
+    from the config, where ``auto`` (the default) picks it by the log's fingerprint
+    (``can/fingerprint.py``: its first seconds)."""
     manifest = read_manifest(log)
     base = manifest_path(log).parent
 
@@ -72,6 +78,10 @@ def resolve_inputs(
     route_path = route_path or from_manifest("route")
     plan_path = plan_path or from_manifest("plan")
     profile = profile or str(manifest.get("profile", config.profile))
+    fp = None
+    if profile == AUTO_PROFILE:
+        fp = fingerprint(read_log(log, skip_bad=skip_bad), bundled_candidates())
+        profile = fp.best.profile
     inputs = load_inputs(profile, map_path, route_path, plan_path)
     return ReplayInputs(
         codec=inputs.codec,
@@ -85,6 +95,7 @@ def resolve_inputs(
             "route": str(route_path) if route_path else None,
             "plan": str(plan_path) if plan_path else None,
         },
+        fingerprint=fp,
     )
 
 
@@ -167,9 +178,12 @@ def run_replay(
     if record is not None:
         from vehicle_stack.telemetry.session import RecordedRun
 
-        recorded = RecordedRun(record, config.vehicle_id, config.telemetry)
+        vehicle_id = config.topic_id(inputs.codec.profile.name)
+        recorded = RecordedRun(record, vehicle_id, config.telemetry)
     publish = recorded.publisher.publish if recorded is not None else None
     pipeline = build_pipeline(config, inputs, publish=publish)
+    if recorded is not None:  # MCAP log times in the log's own time
+        recorded.publisher.time_base_us = lambda: pipeline.frame_clock.t0_us
     codec = pipeline.codec
     sent: list[can.Message] = []
     monitor = BusMonitor(link=link_probe(bus)) if bus is not None else None
@@ -237,7 +251,10 @@ def run_replay(
         "counter_gaps": dict(sorted(pipeline.rx.counter_gaps.items())),
         "timestamp_gaps": pipeline.frame_clock.gaps,
         "records_skipped": len(log_frames.skipped),
+        "ran": ran_block(pipeline, [inputs.fingerprint.line()] if inputs.fingerprint else []),
     }
+    if inputs.fingerprint is not None:
+        result["profile_auto"] = inputs.fingerprint.json()
     if log_frames.skipped:
         result["skipped_records"] = [
             {"record": r.record, "line": r.line, "reason": r.reason}
@@ -275,7 +292,7 @@ def replay_log(
     task of ``fleet replay``."""
     read_log(log)  # a missing or empty log is reported before anything else
     config = load_config(config_path)
-    inputs = resolve_inputs(log, config, profile, map_path, route_path, plan_path)
+    inputs = resolve_inputs(log, config, profile, map_path, route_path, plan_path, skip_bad)
     return run_replay(
         inputs,
         config,

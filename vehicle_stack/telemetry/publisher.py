@@ -28,7 +28,7 @@ import logging
 import threading
 import time
 from collections import Counter, deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import zenoh
@@ -69,7 +69,10 @@ class TelemetryPublisher:
         # A deque polled by the publisher thread: append/popleft are atomic, and the
         # control thread never takes a lock or wakes a thread (a Condition's notify cost
         # ~15 us per message in GIL hand-overs).
-        self._items: deque[tuple[str, object]] = deque()
+        self._items: deque[tuple[str, object, int | None]] = deque()
+        # the frames' time base (us of the clock's zero: ``FrameClock.t0_us``), read when a
+        # message is queued; with it a payload gets ``t_log_ns`` (schemas.py)
+        self.time_base_us: Callable[[], int | None] | None = None
         self._submitted = 0
         self._done = 0
         self._session = zenoh.open(zenoh_config(listen, connect)) if zenoh_on else None
@@ -126,7 +129,8 @@ class TelemetryPublisher:
             while len(self._items) >= self.queue_size:
                 time.sleep(POLL_S)
         self._submitted += 1
-        self._items.append((topic, msg))
+        base = self.time_base_us
+        self._items.append((topic, msg, base() if base is not None else None))
 
     # -- background thread ---------------------------------------------------------------
     def _run(self) -> None:
@@ -137,9 +141,9 @@ class TelemetryPublisher:
                     return
                 time.sleep(POLL_S)
                 continue
-            topic, msg = items.popleft()
+            topic, msg, base_us = items.popleft()
             try:
-                payload = to_payload(msg)
+                payload = to_payload(msg, base_us)
                 if topic == "health":
                     payload["telemetry_dropped"] = self.dropped
                 data = json.dumps(payload, separators=(",", ":"))
@@ -239,9 +243,11 @@ class TelemetryPublisher:
         self.close()
 
 
-def make_publisher(config: Config, log_path: Path | None = None) -> TelemetryPublisher | None:
+def make_publisher(
+    config: Config, vehicle_id: str, log_path: Path | None = None
+) -> TelemetryPublisher | None:
     """The live stack's publisher from the config's ``[telemetry]`` (None: turned off and
-    no health log)."""
+    no health log); ``vehicle_id``: the key expressions' (``Config.topic_id``)."""
     tel = config.telemetry
     if not tel.enabled and log_path is None:
         return None
@@ -253,7 +259,7 @@ def make_publisher(config: Config, log_path: Path | None = None) -> TelemetryPub
 
     def publisher(zenoh_on: bool) -> TelemetryPublisher:
         return TelemetryPublisher(
-            config.vehicle_id,
+            vehicle_id,
             listen=tel.listen,
             connect=tel.connect,
             queue_size=tel.queue_size,

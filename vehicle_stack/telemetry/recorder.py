@@ -4,7 +4,9 @@ Subscribes to ``vehicle/**`` (configurable); the subscriber callback only enqueu
 callback would block Zenoh's receive thread). The main thread writes MCAP: one channel per
 key expression (topic = key expression), registered with its JSON schema on the key's first
 message, schema encoding ``jsonschema``, message encoding ``json``, zstd chunks, log_time =
-the payload's ``t_ns`` (the stack's clock), publish_time = receive time. The chunk in
+the payload's ``t_log_ns`` (the frames' own time: ns since the epoch for a log with
+absolute stamps, so a recording lines up with the drive's other recordings), else its
+``t_ns`` (the stack's clock), else the receive time; publish_time = receive time. The chunk in
 progress is ended and the file flushed at least every ``flush_s`` (<= 1 s), so a kill -9
 loses at most that; SIGINT/SIGTERM finish the file with its summary and index.
 
@@ -178,9 +180,12 @@ class Recorder:
         now = time.time_ns()
         log_time = now
         try:
-            t_ns = json.loads(data).get("t_ns")
-            if isinstance(t_ns, int) and t_ns >= 0:
-                log_time = t_ns
+            payload = json.loads(data)
+            for key in ("t_log_ns", "t_ns"):  # the frames' own time first
+                stamp = payload.get(key)
+                if isinstance(stamp, int) and stamp >= 0:
+                    log_time = stamp
+                    break
         except (ValueError, AttributeError):
             pass  # not our JSON: still recorded, at the receive time
         cid = self._channel(key)

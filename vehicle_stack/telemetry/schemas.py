@@ -1,7 +1,9 @@
 """The telemetry topics: one JSON schema per topic, and typed messages to JSON-able dicts.
 
-Key expressions are ``vehicle/<id>/<topic>`` (docs/design.md). Every payload is a JSON object
-with ``t`` (s, the stack's clock) and ``t_ns`` (the same in whole ns: the recorder's MCAP
+Key expressions are ``vehicle/<id>/<topic>`` (docs/design.md; the id is the config's
+``vehicle_id``, by default the profile's name). Every payload is a JSON object with ``t``
+(s, the stack's clock) and ``t_ns`` (the same in whole ns), and, once the stack has seen a
+frame, ``t_log_ns``: the same instant in the frames' own time base (the recorder's MCAP
 log_time). Non-finite floats become ``null`` (JSON has no NaN). Pure: no Zenoh, no files.
 
 ``measurement/reference_position`` (the reference unit, evaluation only) is published
@@ -51,11 +53,16 @@ def _schema(title: str, description: str, props: dict[str, Any], required: list[
         "title": title,
         "description": description,
         "type": "object",
-        "properties": {"t": _NUM, "t_ns": _INT, **props},
+        "properties": {"t": _NUM, "t_ns": _INT, "t_log_ns": _T_LOG_NS, **props},
         "required": ["t", "t_ns", *required],
     }
 
 
+_T_LOG_NS = {
+    "type": "integer",
+    "description": "t in the frames' own time base, ns (since the epoch when the log's "
+    "stamps are absolute): the MCAP log_time",
+}
 _INNOVATION = {
     "type": ["object", "null"],
     "properties": {"y": _NUM, "s": _NUM, "nis": _NUM, "accepted": _BOOL},
@@ -247,9 +254,11 @@ def _json_value(value: Any) -> Any:
     raise TypeError(f"not JSON-able: {type(value).__name__}")
 
 
-def to_payload(msg: Any) -> dict[str, Any]:
+def to_payload(msg: Any, time_base_us: int | None = None) -> dict[str, Any]:
     """A typed message of messages.py (or a mapping of fields, dataclasses inside merged
-    in under ``"message"``) as a JSON-able dict with ``t`` and ``t_ns``."""
+    in under ``"message"``) as a JSON-able dict with ``t`` and ``t_ns``; with the frames'
+    time base (``FrameClock.t0_us``) also ``t_log_ns``, the time in the frames' own time
+    base (ns since the epoch when the log's stamps are absolute): the MCAP log_time."""
     if isinstance(msg, Mapping):
         out: dict[str, Any] = {}
         inner = msg.get("message")
@@ -266,4 +275,6 @@ def to_payload(msg: Any) -> dict[str, Any]:
     if not isinstance(t, float | int):
         raise ValueError("a message needs a finite time t")
     out["t_ns"] = round(t * 1e9)
+    if time_base_us is not None:
+        out["t_log_ns"] = (time_base_us + round(t * 1e6)) * 1000
     return out

@@ -1,0 +1,91 @@
+"""What a run ran, what it did not and why: one line each, for stderr and the replay JSON.
+
+Estimation runs from the first wheel speed on; control only with a route and the
+profile's command message. ``before_run`` gives the lines known from the inputs alone (a
+live run prints them at its start), ``after_run`` those of a finished run (the replay's
+``ran`` block): what the log did not carry, and a warning when most frames are ids the
+profile does not read.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from vehicle_stack.stack.pipeline import Pipeline
+
+UNKNOWN_SHARE = 0.5  # warn when more than this share of the frames are unknown_id
+
+
+def before_run(pipeline: Pipeline) -> list[str]:
+    """What will not run, from the inputs alone."""
+    profile = pipeline.codec.profile
+    lines = []
+    if profile.command is None:
+        lines.append(f"localization only: profile {profile.name} has no command message")
+    elif pipeline.references is None:
+        lines.append("no route: no control")
+    est = pipeline.estimator
+    if est.grade_map is None and pipeline.config.estimator.kind != "dead_reckoning":
+        kind = pipeline.config.estimator.kind
+        lines.append(f"no grade map: dead reckoning only (the {kind} estimator needs --map)")
+    return lines
+
+
+def _never_used(pipeline: Pipeline, what: str, message: str) -> str | None:
+    if pipeline.health_windows.used_by_message[message] > 0:
+        return None
+    frame_id = pipeline.codec.messages[message].frame_id
+    name = f"message {message} (0x{frame_id:X})"
+    rejected = pipeline.rejected_by_message[message]
+    if rejected:
+        return f"no {what}: all {rejected:,} frames of {name} rejected (frames_rejected)"
+    return f"no {what}: {name} never seen in the log"
+
+
+def after_run(pipeline: Pipeline) -> list[str]:
+    """What did not run on this log and why, then the warnings."""
+    profile = pipeline.codec.profile
+    lines = before_run(pipeline)
+    for what, message in (
+        ("wheel speeds", profile.wheel_speeds.message),
+        ("acceleration", profile.acceleration.message),
+    ):
+        line = _never_used(pipeline, what, message)
+        if line is not None:
+            lines.append(line)
+    unknown = pipeline.rejected["unknown_id"]
+    if pipeline.frames and unknown > UNKNOWN_SHARE * pipeline.frames:
+        lines.append(
+            f"warning: {unknown:,} of {pipeline.frames:,} frames "
+            f"({100 * unknown / pipeline.frames:.0f} %) have ids profile {profile.name} does "
+            "not read (unknown_id): is it the car's profile? (--profile auto picks by "
+            "fingerprint)"
+        )
+    return lines
+
+
+def ran_block(pipeline: Pipeline, first: list[str]) -> dict[str, Any]:
+    """The replay JSON's ``ran``: what ran (estimation, control), one summary line, and
+    the lines of what did not and why (``first``: lines before them, e.g. the profile's
+    pick)."""
+    wheel = pipeline.codec.profile.wheel_speeds.message
+    estimation = pipeline.health_windows.used_by_message[wheel] > 0
+    map_aided = estimation and pipeline.estimator.map_aided
+    control = pipeline.n_commands > 0
+    parts = []
+    if estimation:
+        how = pipeline.config.estimator.kind if map_aided else "dead reckoning"
+        parts.append(f"estimation ({how})")
+    if control:
+        parts.append(f"control ({pipeline.n_commands:,} commands)")
+    summary = "ran: " + (" and ".join(parts) if parts else "nothing")
+    if not (estimation and control):
+        missing = [n for n, ok in (("estimation", estimation), ("control", control)) if not ok]
+        summary += "; not " + " nor ".join(missing)
+    return {
+        "estimation": estimation,
+        "map_aided": map_aided,
+        "control": control,
+        "summary": summary,
+        "lines": [*first, *after_run(pipeline)],
+    }
