@@ -181,8 +181,8 @@ class Recorder:
         log_time = now
         try:
             payload = json.loads(data)
-            for key in ("t_log_ns", "t_ns"):  # the frames' own time first
-                stamp = payload.get(key)
+            for name in ("t_log_ns", "t_ns"):  # the frames' own time first
+                stamp = payload.get(name)
                 if isinstance(stamp, int) and stamp >= 0:
                     log_time = stamp
                     break
