@@ -82,9 +82,13 @@ def test_the_position_source_is_only_the_controllers() -> None:
     assert len(calls) == hooked.n_commands > 50
     assert all(est is hooked.estimator for est, _ in calls)
     assert [t for _, t in calls] == [c.t for c in hooked.commands]
-    # 60 m ahead: the controller's estimate (its stage message) is, the health's is not
-    used = [m["message"] for topic, m in published if topic == "estimate"]
-    assert used == [replace(e, s_m=e.s_m + 60.0) for e in real]
+    # 60 m ahead: the controller's position (the reference's s_m) is; the estimate topic
+    # (the estimator's, at its own rate) and the health's are not
+    refs = [m["s_m"] for topic, m in published if topic == "reference"]
+    assert refs == [e.s_m + 60.0 for e in real]
+    estimates = {m["message"].t: m["message"] for topic, m in published if topic == "estimate"}
+    common = [e for e in real if e.t in estimates]  # ticks on the same frame
+    assert len(common) > len(real) / 2 and all(estimates[e.t] == e for e in common)
     health = [m for topic, m in published if topic == "health"]
     checked = 0
     for h in health:
