@@ -51,13 +51,12 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
 
     config = load_config(Path(args.config) if args.config else None)
     profile = args.profile or config.profile
+    notes = []
     if profile == AUTO_PROFILE:  # a live bus is not fingerprinted (yet): the stack's own
         profile = LIVE_PROFILE
-        print(
-            f"vehicle-stack: profile auto: {LIVE_PROFILE} (a live run does not fingerprint "
-            "the bus; --profile names the car)",
-            file=sys.stderr,
-            flush=True,
+        notes.append(
+            f"profile auto: {LIVE_PROFILE} (a live run does not fingerprint the bus; "
+            "--profile names the car)"
         )
     inputs = load_inputs(
         profile,
@@ -88,7 +87,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     stop = threading.Event()
     stop_on_signals(stop)
     print(f"vehicle-stack: running on {bus_label(args)}", file=sys.stderr, flush=True)
-    for line in before_run(pipeline):
+    for line in (*notes, *before_run(pipeline)):
         print(f"vehicle-stack: {line}", file=sys.stderr, flush=True)
 
     def counts() -> dict[str, Any]:
