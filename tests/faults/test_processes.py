@@ -28,6 +28,7 @@ from vehicle_stack.config import Config
 from vehicle_stack.io.logs import read_log
 from vehicle_stack.messages import CommandMode
 from vehicle_stack.telemetry.recorder import read_mcap, read_mcap_tolerant
+from vehicle_stack.telemetry.schemas import topic_of
 from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint
 
 LIVE_STACK = Path(__file__).with_name("live_stack.py")
@@ -77,9 +78,7 @@ def wait_recording(out: Path, topics: set[str], timeout_s: float = 60.0) -> None
     """Until the (unfinished) file holds a message of each topic, after a flush."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        if out.exists() and topics <= {
-            m.topic.rsplit("sim/", 1)[-1] for m in read_mcap_tolerant(out)
-        }:
+        if out.exists() and topics <= {topic_of(m.topic) for m in read_mcap_tolerant(out)}:
             return
         time.sleep(0.2)
     raise AssertionError(f"{out}: no {topics} recorded in {timeout_s} s")
@@ -188,7 +187,7 @@ def test_the_stack_runs_with_no_peer_and_through_the_kill(live_run: dict) -> Non
 
 def test_killed_recorder_file_is_readable_and_the_restarted_one_resumes(live_run: dict) -> None:
     first = read_mcap_tolerant(live_run["first"])
-    topics = {m.topic.rsplit("sim/", 1)[-1] for m in first}
+    topics = {topic_of(m.topic) for m in first}
     assert {"command", "health", "estimate"} <= topics
     second = list(read_mcap(live_run["second"]))  # finished: the official reader, summary
     assert live_run["recorder_rc"] == 0 and live_run["recorder_json"]["messages"] == len(second)
