@@ -95,6 +95,18 @@ def test_the_wrong_profile_warns_with_the_count_of_unknown_ids() -> None:
     warning = [line for line in _lines(run.err) if line.startswith("warning:")]
     assert warning == [
         "warning: 7,402 of 7,402 frames (100 %) have ids profile vehicle_stack does not read "
-        "(unknown_id): is it the car's profile? (--profile auto picks by fingerprint)"
+        "(unknown_id): is it the car's profile? (--profile auto picks one by fingerprint)"
     ]
     assert "profile_auto" not in result
+
+
+def test_the_right_profile_counts_the_unknown_ids_without_doubting_itself() -> None:
+    kona = GENESIS.parents[1] / "kona" / "turnonlog.log"
+    if not kona.exists():
+        pytest.skip(f"shared real data not available ({kona} does not exist)")
+    run = run_cli(["replay", str(kona), "--json"])
+    assert run.rc == 0 and run.json()["profile"] == "hyundai_kona"
+    assert _lines(run.err)[-1] == (
+        "warning: 14,888 of 17,173 frames (87 %) have ids profile hyundai_kona does not read "
+        "(unknown_id)"
+    )

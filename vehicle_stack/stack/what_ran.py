@@ -46,20 +46,28 @@ def after_run(pipeline: Pipeline) -> list[str]:
     """What did not run on this log and why, then the warnings."""
     profile = pipeline.codec.profile
     lines = before_run(pipeline)
-    for what, message in (
-        ("wheel speeds", profile.wheel_speeds.message),
-        ("acceleration", profile.acceleration.message),
-    ):
-        line = _never_used(pipeline, what, message)
-        if line is not None:
-            lines.append(line)
+    missing = [
+        line
+        for what, message in (
+            ("wheel speeds", profile.wheel_speeds.message),
+            ("acceleration", profile.acceleration.message),
+        )
+        if (line := _never_used(pipeline, what, message)) is not None
+    ]
+    lines += missing
     unknown = pipeline.rejected["unknown_id"]
     if pipeline.frames and unknown > UNKNOWN_SHARE * pipeline.frames:
+        # a car's bus carries many messages a profile does not read; with its inputs
+        # missing too, the profile may be the wrong one
+        hint = (
+            ": is it the car's profile? (--profile auto picks one by fingerprint)"
+            if missing
+            else ""
+        )
         lines.append(
             f"warning: {unknown:,} of {pipeline.frames:,} frames "
             f"({100 * unknown / pipeline.frames:.0f} %) have ids profile {profile.name} does "
-            "not read (unknown_id): is it the car's profile? (--profile auto picks by "
-            "fingerprint)"
+            f"not read (unknown_id){hint}"
         )
     return lines
 
