@@ -3,8 +3,11 @@
 One thread of control. Frames are handled in timestamp order and the frame's own
 timestamp is the clock (kernel rx time live, log time in replay: ``stack/clock.py``); the
 same object runs live, in replay and in the closed loop, built by ``stack/build.py``.
-Every frame ends up used or rejected with a reason. The evaluation against the reference
-unit is ``stack/evaluation.py``, the health message ``telemetry/health.py``.
+Every frame ends up used or rejected with a reason. Three schedules run on the frames'
+clock: control (with a route and a command message), the estimate message (its own rate,
+from the first wheel speed on, with or without control) and the status frame and health.
+The evaluation against the reference unit is ``stack/evaluation.py``, the health message
+``telemetry/health.py``.
 """
 
 from __future__ import annotations
