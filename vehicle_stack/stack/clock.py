@@ -144,3 +144,25 @@ class FrameClock:
         self.gaps += 1
         self.now = t
         return Decision(verdict, t, Step.JUMP)
+
+
+@dataclass
+class Ticker:
+    """A period on the stack's clock: the control tick, the estimate topic, the status.
+
+    ``due(t)`` is True at the first t it is asked about and then once a period; a tick
+    found late (a gap in the frames) is taken at t and the next one is a period after t,
+    so a gap never gives a burst of late ticks."""
+
+    period_s: float
+    next_t: float | None = None
+
+    def due(self, t: float) -> bool:
+        if self.next_t is None:
+            self.next_t = t
+        if t < self.next_t:
+            return False
+        self.next_t += self.period_s
+        if self.next_t <= t:  # fell behind: resynchronize
+            self.next_t = t + self.period_s
+        return True

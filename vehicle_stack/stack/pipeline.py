@@ -40,7 +40,7 @@ from vehicle_stack.messages import (
 )
 from vehicle_stack.model.vehicle import G
 from vehicle_stack.planning.reference import References
-from vehicle_stack.stack.clock import FrameClock, Step, Verdict
+from vehicle_stack.stack.clock import FrameClock, Step, Ticker, Verdict
 from vehicle_stack.stack.evaluation import PositionErrors, Reference, add_reference
 from vehicle_stack.telemetry.health import (
     MEASUREMENT_TOPICS,
@@ -92,10 +92,9 @@ class Pipeline:
         self.monitor = InputMonitor(config.monitor)
         self.frame_clock = FrameClock()
         self.health_windows = HealthWindows(bus_health)
-        self.next_control: float | None = None
-        self.next_status: float | None = None
-        self.next_estimate: float | None = None
-        self._estimate_period = 1.0 / config.estimate_rate_hz
+        self.control_ticks = Ticker(mpc.ts_s)
+        self.estimate_ticks = Ticker(1.0 / config.estimate_rate_hz)
+        self.status_ticks = Ticker(config.status_period_s)
         self.last_wheel_t = -math.inf
         self.frames = 0
         self.used = 0
@@ -221,34 +220,19 @@ class Pipeline:
     # -- control -------------------------------------------------------------------------
     def _tick(self, t: float) -> list[can.Message]:
         out: list[can.Message] = []
-        ts = self.config.mpc.ts_s
         started = self.last_wheel_t > -math.inf  # the estimator has its first wheel speed
         # Control runs only where it can: with a route and the profile's command message.
-        if started and self.references is not None and self._cmd is not None:
-            if self.next_control is None:
-                self.next_control = t
-            if t >= self.next_control:
-                out.append(self._control(t))
-                self.next_control += ts
-                if self.next_control <= t:  # fell behind (gap): resynchronize
-                    self.next_control = t + ts
-        if started and self.publish is not None:  # the estimate, with or without control
-            if self.next_estimate is None:
-                self.next_estimate = t
-            if t >= self.next_estimate:
-                est = self.estimator.estimate(t)
-                self.publish("estimate", estimate_message(est, self.estimator))
-                self.next_estimate += self._estimate_period
-                if self.next_estimate <= t:
-                    self.next_estimate = t + self._estimate_period
-        if self.next_status is None:
-            self.next_status = t
-        if t >= self.next_status:  # the status frame (if the profile has one) and health
+        control = self.references is not None and self._cmd is not None
+        if started and control and self.control_ticks.due(t):
+            out.append(self._control(t))
+        # the estimate, with or without control
+        if started and self.publish is not None and self.estimate_ticks.due(t):
+            self.publish("estimate", estimate_message(self.estimator.estimate(t), self.estimator))
+        if self.status_ticks.due(t):  # the status frame (if the profile has one) and health
             if self._status is not None:
                 out.append(self._status_frame(t))
             if self.publish is not None:
                 self.publish("health", self.health(t))
-            self.next_status = max(self.next_status + self.config.status_period_s, t)
         return out
 
     def _control(self, t: float) -> can.Message:
