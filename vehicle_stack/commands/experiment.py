@@ -19,14 +19,34 @@ def add_parser(subparsers: Subparsers) -> None:
     p.add_argument("name", choices=sorted(EXPERIMENTS), help="the experiment")
     p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output dir (default {DEFAULT_OUT})")
     p.add_argument("--runs", type=positive_int, help="repeats, for experiments that have them")
+    p.add_argument(
+        "--seeds",
+        type=seed_list,
+        help="seeds to run, e.g. 1-10 or 11-20 or 1,4,7 (experiments that take them: outage)",
+    )
     add_json(p)
     p.set_defaults(func=run)
+
+
+def seed_list(text: str) -> list[int]:
+    """``1-10``, ``3`` or ``1,4,7-9``: the seeds, in the order given (each >= 0)."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.strip().partition("-")
+            first, last = int(lo), int(hi or lo)
+            if first < 0 or last < first:
+                raise ValueError(part)
+            seeds.extend(range(first, last + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a seed list: {text!r} (e.g. 1-10)") from None
+    return seeds
 
 
 def run(args: argparse.Namespace) -> dict[str, Any] | None:
     from vehicle_stack.experiments import render_experiment, run_experiment
 
-    result = run_experiment(args.name, Path(args.out), args.runs)
+    result = run_experiment(args.name, Path(args.out), args.runs, args.seeds)
     withdrawn = result.get("withdrawn_checks", ())  # shown, not judged
     failed = [k for k, ok in result.get("acceptance", {}).items() if not ok and k not in withdrawn]
     if failed:  # the result is printed all the same; the exit code says it failed

@@ -264,6 +264,11 @@ class GradeMapEKF:
         self.P[:, IDX_S] = 0.0
         self.P[IDX_S, IDX_S] = var
 
+    def anchor_scaled(self, s_m: float, eps: float, cov: Array) -> None:
+        """A growing window's fix (s, eps): the position only, as a fix (the EKF's own
+        speed updates and process carry the scale, its fix is one more measurement)."""
+        self.update_position(s_m - float(self.x[IDX_S]), math.sqrt(max(cov[0, 0], 0.0)))
+
     def update_position(
         self, shift_m: float, std_m: float, force: bool = False, correlation: float = 0.0
     ) -> Innovation:

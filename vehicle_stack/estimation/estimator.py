@@ -18,6 +18,8 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from vehicle_stack.estimation.dead_reckoning import DeadReckoning
 from vehicle_stack.estimation.ekf import FilterpyEKF, GradeMapEKF
 from vehicle_stack.estimation.estimator_config import EstimatorConfig
@@ -77,9 +79,14 @@ class Estimator:
         uses_fixes = cfg.map_matching or cfg.kind == "map_odometry"
         if self.grade_map is not None and self.filter is not None and uses_fixes:
             self.matcher = GradeProfileMatcher(self.grade_map, cfg.matching)
+            if cfg.start == "known":
+                self.matcher.start_at(cfg.s0_m)  # the odometer reads s0_m at the start
         self.meter = InclinationMeter(cfg.lowpass_cutoff_hz, self.imu_rate_hz, self.wheel_rate_hz)
         self.accel_noise = WhiteNoiseMonitor(cfg.initial_accel_std_mps2, cfg.accel_std_floor_mps2)
         self.wheel_noise = WhiteNoiseMonitor(cfg.initial_wheel_std_mps, cfg.wheel_std_floor_mps)
+        # staleness follows each input's own rate (a 2 Hz OBD speed is not stale at 0.5 s)
+        self._imu_stale_s = max(cfg.stale_after_s, cfg.stale_periods / self.imu_rate_hz)
+        self._wheel_stale_s = max(cfg.stale_after_s, cfg.stale_periods / self.wheel_rate_hz)
         self._theta_period_s = cfg.theta_every / self.wheel_rate_hz
         self._theta_var = cfg.noise.grade_std**2  # per-sample theta variance (matched)
         self._theta_samples = 0
@@ -114,17 +121,17 @@ class Estimator:
         self.t = t
 
     def imu_stale(self, t: float) -> bool:
-        return t - self.t_imu > self.config.stale_after_s
+        return t - self.t_imu > self._imu_stale_s
 
     def wheels_stale(self, t: float) -> bool:
-        return t - self.t_wheel > self.config.stale_after_s
+        return t - self.t_wheel > self._wheel_stale_s
 
     def on_accel(self, t: float, a_sensor: float) -> None:
         if not (math.isfinite(t) and math.isfinite(a_sensor)):
             self.rejected["non_finite_accel"] += 1
             return
         a = a_sensor - self._bias_correction(t)
-        if t - self.t_imu > self.config.stale_after_s:
+        if self.imu_stale(t):
             self.meter.reset()
             self.accel_noise.break_sequence()
         self.accel_noise.add(a)
@@ -137,7 +144,7 @@ class Estimator:
         if not (math.isfinite(t) and math.isfinite(v_m)):
             self.rejected["non_finite_wheel_speed"] += 1
             return
-        if t - self.t_wheel > self.config.stale_after_s:
+        if self.wheels_stale(t):
             self.meter.reset()
         if v_m > self.config.moving_mps:
             self.wheel_noise.add(v_m)
@@ -156,7 +163,7 @@ class Estimator:
         if t_before is not None and t > t_before:
             std = self.wheel_noise.std
             gap = t - t_before
-            if gap > self.config.stale_after_s:
+            if gap > self._wheel_stale_s:
                 # bridged by the trapezoid: its mean speed is off by up to |dv| / 2 and,
                 # with an unknown acceleration of no_imu_accel_std in the gap, by about
                 # that times gap / 2 more (each uniform)
@@ -211,6 +218,8 @@ class Estimator:
         self.matcher.add(odo - v_m * self.meter.delay_s, theta)
         if self.matcher.due() and not self.located:
             self._locate(odo, filt)
+        elif self.matcher.due() and self.matcher.growing:
+            self._start_fix(odo, filt)
         elif self.matcher.due():
             s_std = math.sqrt(max(filt.P[0, 0], 0.0))
             fix = self.matcher.match(odo, float(filt.x[0]), s_std, filt.eps)
@@ -225,6 +234,20 @@ class Estimator:
                     self._last_fix_odo = odo
                 self._fix_rejections = 0 if inn.accepted else self._fix_rejections + 1
                 self._count("position_fix", inn)
+
+    def _start_fix(self, odo: float, filt: MapFilter) -> None:
+        """A growing window's fix from the known start: [s, eps] jointly (the matcher's
+        ``match_from_start``, with the odometry filter's priors)."""
+        assert self.matcher is not None
+        prior = self.config.odometry
+        fix = self.matcher.match_from_start(
+            odo, self.config.s0_m, prior.initial_s_std_m, 0.0, prior.initial_eps_std
+        )
+        if fix is None:
+            return
+        filt.anchor_scaled(fix.s_m, fix.eps, np.asarray(fix.cov).reshape(2, 2))
+        self.updates["start_fix"] += 1
+        self._last_fix_odo = odo
 
     def _locate(self, odo: float, filt: MapFilter) -> None:
         """Global start: a whole-map match of the inclination window; a position is taken

@@ -27,7 +27,10 @@ class EstimatorConfig:
     # "known": start at s0_m; "global": no position known, a whole-map search of the
     # measured inclination finds it (needs a map-aided kind)
     start: str = "known"
-    stale_after_s: float = 0.2  # an input older than this is stale
+    # an input is stale when older than stale_periods of its nominal period (the profile's
+    # rate: 1.5 s for a 2 Hz OBD speed), and never sooner than stale_after_s
+    stale_after_s: float = 0.2
+    stale_periods: float = 3.0
     # a gap longer than this is bridged at constant speed (EKF), not by the model
     max_predict_s: float = 1.0
     # a gap in the wheel speeds up to this long is bridged by the trapezoid of the speeds
@@ -73,7 +76,12 @@ class EstimatorConfig:
         if self.theta_every < 1 or self.gate_recovery < 1 or self.theta_window < 1:
             raise ValueError("theta_every, gate_recovery and theta_window must be >= 1")
         require_positive(
-            self, "stale_after_s", "max_predict_s", "max_bridge_s", "lowpass_cutoff_hz"
+            self,
+            "stale_after_s",
+            "stale_periods",
+            "max_predict_s",
+            "max_bridge_s",
+            "lowpass_cutoff_hz",
         )
         require_non_negative(self, "initial_accel_std_mps2", "initial_wheel_std_mps", "moving_mps")
         require_positive(self, "accel_std_floor_mps2", "wheel_std_floor_mps")

@@ -108,6 +108,12 @@ class MapFilter(Protocol):
         """Position known from a fix (a global start's lock): s = s_m with variance var."""
         ...
 
+    def anchor_scaled(self, s_m: float, eps: float, cov: Array) -> None:
+        """Position and wheel-speed scale error known jointly (a growing window's fix from
+        a known start, which uses all the data since then): s = s_m, eps, their 2x2
+        covariance ``cov``; a filter without a scale state takes the position only."""
+        ...
+
     def mode(self, wheels_stale: bool) -> EstimatorMode:
         """What the estimate is, once located."""
         ...

@@ -19,6 +19,16 @@ slope energy), inflated by n / n_eff for the residuals' own correlation along th
 independent ones), and never below what the map's stated accuracy allows. An ambiguous
 match (a second minimum almost as good), a minimum at the edge of the search or a
 featureless stretch gives no fix at all.
+
+From a known start (the paper's use case: the GPS lost at a known position) the window
+need not fill first: it **grows from the start** (``grow``). From ``min_window_m`` of
+odometer distance on, every ``grow_every_m``, the whole stretch since the start is
+compared with the map for each candidate odometer scale error eps and start error delta
+(s(odo) = s0 + delta + (odo - odo0) / (1 + eps)); the map's gain and an offset (the
+accelerometer bias) are fitted for each candidate, so neither moves the fix. The
+candidates' profile likelihood (residual variance inflated for the residuals'
+correlation) times the priors of eps and delta gives the posterior of (s now, eps): a
+:class:`ScaledFix`. Once the window is full the sliding fixes take over.
 Pure numpy: arrays in, a fix out.
 """
 
@@ -52,6 +62,15 @@ class MatchConfig:
     # remove the linear trend of both profiles too (maps from elevation data; off for a
     # map that is the road itself, as in the paper's simulation)
     detrend: bool = True
+    # from a known start: the window grows from it, fixes of (s, eps) from min_window_m
+    grow: bool = True
+    min_window_m: float = 200.0
+    grow_max_m: float = 3000.0  # the growing window's longest (then the sliding fixes)
+    grow_every_m: float = 100.0
+    stretch_step: float = 0.0005  # eps grid step (the range: 3 prior stds either side)
+    start_step_m: float = 0.25  # delta grid step (the range: 3 prior stds either side)
+    # the growing window's profiles lose their waves longer than this (and any offset)
+    highpass_m: float = 300.0
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -68,6 +87,17 @@ class Fix:
     residual_rad: float  # RMS residual of the match
 
 
+@dataclass(frozen=True)
+class ScaledFix:
+    """A growing window's fix: the position now and the odometer scale error, their
+    posterior covariance (row-major [s, eps])."""
+
+    s_m: float
+    eps: float
+    cov: tuple[float, float, float, float]
+    residual_rad: float
+
+
 @dataclass
 class GradeProfileMatcher:
     grade_map: GradeMap
@@ -76,6 +106,21 @@ class GradeProfileMatcher:
     _theta: deque[float] = field(default_factory=deque, init=False)
     _last_fix_s: float = field(default=-math.inf, init=False)
     rejected: Counter[str] = field(default_factory=Counter, init=False)
+    origin: float | None = field(default=None, init=False)  # odometer at a known start
+
+    def start_at(self, s_odo: float) -> None:
+        """The position at odometer s_odo is known (the start): the window grows from it."""
+        if self.config.grow:
+            self.origin = s_odo
+
+    @property
+    def growing(self) -> bool:
+        """Still in the growing window from a known start (shorter than ``grow_max_m``)."""
+        return (
+            self.origin is not None
+            and bool(self._s)
+            and self._s[-1] - self.origin < self.config.grow_max_m
+        )
 
     def add(self, s_odo: float, theta: float) -> None:
         """An inclination sample at odometer distance s_odo (lag already removed)."""
@@ -83,7 +128,8 @@ class GradeProfileMatcher:
             return  # standing still or going back: nothing new along the road
         self._s.append(s_odo)
         self._theta.append(theta)
-        while self._s and self._s[0] < s_odo - self.config.window_m - 10.0:
+        keep = self.config.grow_max_m if self.growing else self.config.window_m
+        while self._s and self._s[0] < s_odo - keep - 10.0:
             self._s.popleft()
             self._theta.popleft()
 
@@ -93,6 +139,12 @@ class GradeProfileMatcher:
 
     def due(self) -> bool:
         c = self.config
+        if self.growing:
+            assert self.origin is not None
+            return (
+                self._s[-1] - self.origin >= c.min_window_m
+                and self._s[-1] - self._last_fix_s >= c.grow_every_m
+            )
         return (
             bool(self._s)
             and self._s[-1] - self._last_fix_s >= c.every_m
@@ -127,6 +179,90 @@ class GradeProfileMatcher:
         if shifts.size < 3:
             return None
         return self._best_shift(grid, measured, road, shifts, c.global_step_m, eps)
+
+    def match_from_start(
+        self, s_odo_now: float, s0: float, s0_std: float, eps0: float, eps_std: float
+    ) -> ScaledFix | None:
+        """The growing window's fix (module docstring) at odometer s_odo_now: the whole
+        stretch since the known start s0 (std s0_std), the odometer scale error's prior
+        eps0 +- eps_std."""
+        c = self.config
+        assert self.origin is not None
+        s_buf = np.fromiter(self._s, float)
+        th_buf = np.fromiter(self._theta, float)
+        self._last_fix_s = float(s_buf[-1])
+        now = s_odo_now - self.origin
+        grid = np.arange(0.0, float(s_buf[-1]) - self.origin + 1e-9, c.spacing_m)
+        if s_buf[0] > self.origin + c.spacing_m or grid.size < 8:
+            return None  # the start's samples are gone: no growing window
+        measured = np.interp(self.origin + grid, s_buf, th_buf)
+        measured = self._highpass(measured[None, :])[0]
+        half_e = 3.0 * eps_std
+        e = eps0 + np.arange(-half_e, half_e + 1e-12, c.stretch_step)
+        half_d = 3.0 * s0_std
+        d = np.arange(-half_d, half_d + 1e-9, c.start_step_m) if half_d > 0 else np.zeros(1)
+        ee, dd = (x.ravel() for x in np.meshgrid(e, d, indexing="ij"))
+        ends = s0 + dd + now / (1.0 + ee)
+        if ends.max() > self.grade_map.s_max:
+            self.rejected["off_map"] += 1
+            return None
+        where = s0 + dd[:, None] + grid[None, :] / (1.0 + ee[:, None])
+        profile = np.arcsin(np.asarray(self.grade_map.grade_at(where)))
+        profile = self._highpass(profile)
+        energy = (profile * profile).sum(axis=1)
+        if float(np.sqrt(energy.max() / grid.size)) < c.min_grade_std:
+            self.rejected["featureless"] += 1
+            return None
+        cross = profile @ measured
+        gain = np.maximum(cross, 0.0) / np.maximum(energy, 1e-300)  # the map's gain, >= 0
+        ssr = float(measured @ measured) - gain * cross
+        k = int(np.argmin(ssr))
+        resid = measured - gain[k] * profile[k]
+        resid_var = max(float(ssr[k]) / max(grid.size - 3, 1), 1e-12)
+        # independent samples in the window: the residual's own correlation, and never
+        # more than one per map-error correlation length
+        factor = _correlation_factor(resid)
+        n_eff = grid.size / factor
+        loglik = -0.5 * n_eff * ssr / (grid.size * resid_var)
+        loglik -= 0.5 * ((ee - eps0) / max(eps_std, 1e-12)) ** 2
+        if s0_std > 0:
+            loglik -= 0.5 * (dd / s0_std) ** 2
+        w = np.exp(loglik - loglik.max())
+        w /= w.sum()
+        s_now = s0 + dd + now / (1.0 + ee)
+        s_mean, e_mean = float(w @ s_now), float(w @ ee)
+        ds, de = s_now - s_mean, ee - e_mean
+        # the grids' own resolution as a uniform error of one step
+        q_e = c.stretch_step**2 / 12.0
+        q_s = c.start_step_m**2 / 12.0 + q_e * now**2
+        cov = np.array(
+            [
+                [float(w @ (ds * ds)) + q_s, float(w @ (ds * de)) - q_e * now],
+                [float(w @ (ds * de)) - q_e * now, float(w @ (de * de)) + q_e],
+            ]
+        )
+        # never below what the map's stated accuracy allows (as for a sliding fix): the
+        # whole posterior is widened until the position's variance reaches that floor
+        slope = self._centre(np.gradient(profile[k], c.spacing_m)[None, :])[0]
+        info = float(slope @ slope)
+        if info > 0.0:
+            map_var = c.map_grade_std**2 * c.map_error_corr_m / (c.spacing_m * info)
+            cov *= max(1.0, map_var / cov[0, 0])
+        flat = (float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 0]), float(cov[1, 1]))
+        return ScaledFix(s_mean, e_mean, flat, math.sqrt(resid_var))
+
+    def _highpass(self, rows: Array) -> Array:
+        """Each row minus its moving average over ``highpass_m`` (the average of the
+        samples inside the row near its ends): the long waves, where a map from elevation
+        data has its error, and any offset (accelerometer bias) are removed."""
+        width = self.config.highpass_m / self.config.spacing_m
+        half = max(int(round(width / 2.0)), 1)
+        n = rows.shape[1]
+        csum = np.concatenate([np.zeros((rows.shape[0], 1)), np.cumsum(rows, axis=1)], axis=1)
+        idx = np.arange(n)
+        lo = np.maximum(idx - half, 0)
+        hi = np.minimum(idx + half + 1, n)
+        return rows - (csum[:, hi] - csum[:, lo]) / (hi - lo)
 
     def _measured(self) -> tuple[Array, Array]:
         """The window's inclination on a uniform odometer grid, its mean removed."""

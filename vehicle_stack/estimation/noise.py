@@ -7,7 +7,10 @@ signal x plus white noise of std sigma, the second difference x[k] - 2 x[k-1] + 
 dominated by the noise and has variance 6 sigma^2. An exponentially weighted mean over a
 window of ``window`` samples tracks slow changes; only samples while moving count for the
 wheel speeds (at standstill they read exactly zero). The result never falls below a floor
-(the quantization of the signal).
+(the configured one, about the DBC quantization) nor below the quantization noise q / sqrt(12)
+of the signal's own resolution q, measured as the smallest step between two samples that
+differ: a 1 km/h OBD speed held at 2 Hz has second differences of 0 most of the time,
+yet its noise is 0.08 m/s, not the floor.
 """
 
 from __future__ import annotations
@@ -25,11 +28,15 @@ class WhiteNoiseMonitor:
     _x2: float | None = field(default=None, init=False)
     _var6: float = field(init=False)
     samples: int = field(default=0, init=False)
+    quantum: float = field(default=0.0, init=False)  # smallest step seen (0: none yet)
 
     def __post_init__(self) -> None:
         self._var6 = 6.0 * self.initial_std**2
 
     def add(self, x: float) -> None:
+        if self._x1 is not None and x != self._x1:
+            step = abs(x - self._x1)
+            self.quantum = step if self.quantum == 0.0 else min(self.quantum, step)
         if self._x1 is not None and self._x2 is not None:
             d2 = x - 2.0 * self._x1 + self._x2
             # robust to single outliers: clip at 5 sigma of the current estimate
@@ -45,4 +52,4 @@ class WhiteNoiseMonitor:
 
     @property
     def std(self) -> float:
-        return max(math.sqrt(self._var6 / 6.0), self.floor_std)
+        return max(math.sqrt(self._var6 / 6.0), self.floor_std, self.quantum / math.sqrt(12.0))

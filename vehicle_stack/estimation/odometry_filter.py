@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from vehicle_stack.estimation.dead_reckoning import DeadReckoning
 from vehicle_stack.estimation.map_filter import (
@@ -106,6 +107,14 @@ class OdometryFilter:
         self.P[:, [0, 2]] = 0.0
         self.P[0, 0] = self.P[2, 2] = var
         self.P[0, 2] = self.P[2, 0] = -var  # e_s = f_lock, e_f = -f_lock
+
+    def anchor_scaled(self, s_m: float, eps: float, cov: npt.NDArray[np.float64]) -> None:
+        """s and eps from a growing window's fix: the fix used every sample since the
+        known start and the same priors, so it replaces [s, eps]; f, the sliding fixes'
+        own error, starts at 0 (the next fix's window is new road)."""
+        self.x[:] = (s_m, eps, 0.0)
+        self.P[:] = 0.0
+        self.P[:2, :2] = cov
 
     def update_speed(self, v_m: float, wheel_std: float, force: bool = False) -> Innovation | None:
         """None: the wheel speeds drive the process (``drive``), they are no measurement."""

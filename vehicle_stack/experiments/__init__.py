@@ -2,6 +2,7 @@
 
 An experiment is a ``run(out_dir, runs) -> dict`` (its JSON, with ``rows`` as in the
 paper's table) and a ``render(result) -> str`` (the table printed without ``--json``).
+One that takes explicit seeds (``seeds = True``) has ``run(out_dir, runs, seeds)``.
 Register new ones in ``EXPERIMENTS``; the modules are imported only when run.
 """
 
@@ -21,6 +22,7 @@ DEFAULT_OUT = Path("out/experiments")
 class Experiment:
     module: str  # vehicle_stack.experiments.<module> with run() and render()
     summary: str
+    seeds: bool = False  # run() takes a list of seeds (``--seeds``)
 
 
 EXPERIMENTS: dict[str, Experiment] = {
@@ -36,6 +38,11 @@ EXPERIMENTS: dict[str, Experiment] = {
     "global-start": Experiment(
         "global_start", "no position known: whole-map match, distance to lock and to < 5 m"
     ),
+    "outage": Experiment(
+        "outage",
+        "GPS lost at a known position: map-aided vs velocity integration, 1-3 km",
+        seeds=True,
+    ),
 }
 
 
@@ -49,9 +56,18 @@ def output_and_runs(out_dir: Path, name: str, runs: int | None, default: int) ->
     return folder, n
 
 
-def run_experiment(name: str, out_dir: Path, runs: int | None = None) -> dict[str, Any]:
-    mod = importlib.import_module(f"vehicle_stack.experiments.{EXPERIMENTS[name].module}")
-    result: dict[str, Any] = mod.run(out_dir, runs)
+def run_experiment(
+    name: str, out_dir: Path, runs: int | None = None, seeds: list[int] | None = None
+) -> dict[str, Any]:
+    experiment = EXPERIMENTS[name]
+    if seeds is not None and not experiment.seeds:
+        raise InputError(f"experiment {name} takes no --seeds (use --runs)")
+    mod = importlib.import_module(f"vehicle_stack.experiments.{experiment.module}")
+    result: dict[str, Any]
+    if experiment.seeds:
+        result = mod.run(out_dir, runs, seeds)
+    else:
+        result = mod.run(out_dir, runs)
     return result
 
 

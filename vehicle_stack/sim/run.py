@@ -58,7 +58,8 @@ def drive(scenario: Scenario, progress: Callable[[float, float], None] | None = 
     n_max = int(scenario.max_duration_s / PLANT_DT)
     per_driver = round(DRIVER_DT / PLANT_DT)
     ts, ss, vs, acc, gs, us = [], [], [], [], [], []
-    s, v, u, t = float(scenario.road.s_min), 0.0, 0.0, 0.0
+    s = float(scenario.road.s_min if scenario.start_m is None else scenario.start_m)
+    v, u, t = 0.0, 0.0, 0.0
     linger = None
     every_s = round(1.0 / PLANT_DT)
     if scenario.route is not None:

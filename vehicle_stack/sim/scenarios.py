@@ -7,6 +7,9 @@
   linearly drifting accelerometer bias; the stack's map comes from a noisier elevation
   source (about 2 m RMSE, like the paper's Google elevation data).
 - ``flat``: the same kind of drive with no grade at all: a grade map cannot help there.
+- ``outage``: GPS lost at a known position on the Omaha road, a production car's sensors
+  (tire error 0.5-1.5 %, 50/80 Hz wheel speeds at their real resolution, an offset
+  accelerometer with vibration) and the elevation-source map: ``sim/outage.py``.
 - ``rfs``: the three real Hyundai Genesis speed/acceleration runs at Richmond Field
   Station (UC Berkeley MPC lab) as driving cycles, on the Omaha road's grade.
 """
@@ -28,6 +31,7 @@ from vehicle_stack.maps.builder import map_from_altitude
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import VehicleParams
 from vehicle_stack.planning.route import Route
+from vehicle_stack.sim import outage
 from vehicle_stack.sim.sensors import SensorModel
 
 Array = npt.NDArray[np.float64]
@@ -56,6 +60,8 @@ class Scenario:
     max_duration_s: float = 3600.0
     start_time: float = START_TIME
     notes: str = ""
+    start_m: float | None = None  # where the plant starts (None: the road's start)
+    outage_start_m: float | None = None  # the known position where the GPS is lost
 
 
 def traffic_route(
@@ -193,6 +199,31 @@ def _flat(seed: int) -> Scenario:
     )
 
 
+def _outage(seed: int) -> Scenario:
+    """The outage family (sim/outage.py): the start s0 drawn by the start rule, the run-up
+    and the 3 km outage on the Omaha road, a real car, the 2 m RMSE elevation map."""
+    rng = np.random.default_rng([seed, 0x0A7A])
+    road = _omaha_road()
+    starts = outage.informative_starts(road)
+    s0 = float(starts[int(rng.integers(starts.size))])
+    s_start = s0 - outage.RUN_UP_M
+    route, dwell = traffic_route(outage.RUN_UP_M + outage.OUTAGE_M + outage.TAIL_M, rng)
+    shifted = Route(route.s_m + s_start, route.v_max_mps, route.v_min_mps)
+    return Scenario(
+        "outage",
+        seed,
+        road,
+        survey_map(road, rng),
+        outage.real_car(rng),
+        route=shifted,
+        dwell_s=dwell,
+        max_duration_s=1800.0,
+        notes=f"Omaha road, GPS lost at s0 = {s0:.0f} m, production-car sensors",
+        start_m=s_start,
+        outage_start_m=s0,
+    )
+
+
 def _rfs(seed: int) -> Scenario:
     rng = np.random.default_rng(seed)
     parts_t, parts_v, parts_a = [], [], []
@@ -222,6 +253,7 @@ SCENARIOS: dict[str, Callable[[int], Scenario]] = {
     "paper-sim": _paper_sim,
     "hilly-drive": _hilly_drive,
     "flat": _flat,
+    "outage": _outage,
     "rfs": _rfs,
 }
 

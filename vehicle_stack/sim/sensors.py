@@ -1,7 +1,9 @@
 """Sensor models: wheel speeds, longitudinal accelerometer, reference position unit.
 
 All noise comes from the generator passed in (seeded by the scenario). Quantization is
-the DBC's, applied when the readings are encoded into frames.
+the DBC's, applied when the readings are encoded into frames; a car whose own sensors are
+coarser than the bundled DBC (``wheel_quantum_mps``, ``accel_quantum_mps2``: the
+``outage`` family's real cars) is quantized here first.
 """
 
 from __future__ import annotations
@@ -27,6 +29,13 @@ class SensorModel:
     accel_bias_rate_mps2_per_s: float = 0.0  # bias drifting linearly in time (paper Eq. 8)
     ref_rate_hz: float = 10.0
     timestamp_jitter_s: float = 0.0002  # std of the frame timestamp jitter
+    wheel_quantum_mps: float = 0.0  # the car's own wheel-speed resolution (0: the DBC's)
+    accel_quantum_mps2: float = 0.0  # the car's own accelerometer resolution (0: the DBC's)
+
+
+def quantize(x: Array, quantum: float) -> Array:
+    """x rounded to whole multiples of quantum (0: unchanged)."""
+    return x if quantum <= 0.0 else np.round(x / quantum) * quantum
 
 
 def wheel_speeds(model: SensorModel, v_true: Array, rng: np.random.Generator) -> Array:
@@ -36,7 +45,7 @@ def wheel_speeds(model: SensorModel, v_true: Array, rng: np.random.Generator) ->
     w = w + rng.normal(0.0, model.wheel_noise_std_mps, size=w.shape)
     w = np.maximum(w, 0.0)
     w[v_true <= 0.0] = 0.0
-    return w
+    return quantize(w, model.wheel_quantum_mps)
 
 
 def accel_bias(model: SensorModel, t_rel: Array) -> Array:
@@ -49,4 +58,5 @@ def accelerometer(
 ) -> Array:
     """a_sensor = a + g sin(theta) + b(t) + noise (paper Eq. 2 with bias)."""
     noise = rng.normal(0.0, model.accel_noise_std_mps2, size=a_true.shape)
-    return a_true + G * grade + accel_bias(model, t_rel) + noise
+    a = a_true + G * grade + accel_bias(model, t_rel) + noise
+    return quantize(a, model.accel_quantum_mps2)

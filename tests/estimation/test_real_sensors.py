@@ -1,0 +1,68 @@
+"""The estimator on a real car's sensors (issue 13 point 4): a 2 Hz OBD speed still forms
+theta_m (staleness follows the input's rate), a quantized speed's noise is never below its
+quantization, and from a known start the matcher's window grows from it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tests.estimation_sim import hilly_map
+from vehicle_stack.estimation.estimator import Estimator
+from vehicle_stack.estimation.estimator_config import EstimatorConfig
+from vehicle_stack.estimation.map_matching import GradeProfileMatcher, MatchConfig
+from vehicle_stack.estimation.noise import WhiteNoiseMonitor
+from vehicle_stack.model.vehicle import G
+
+KMH = 1.0 / 3.6
+
+
+def test_a_2_hz_obd_speed_forms_theta_m_and_is_not_stale_between_samples() -> None:
+    gm = hilly_map()
+    est = Estimator(EstimatorConfig(kind="ekf"), gm, 100.0, 2.0)
+    v = 12.0
+    for k in range(6000):  # 60 s: IMU at 100 Hz, an OBD speed (1 km/h) every 0.5 s
+        t = 0.01 * k
+        est.on_accel(t, G * float(gm.grade_at(v * t)))
+        if k % 50 == 0:
+            est.on_wheel_speed(t, round(v / KMH) * KMH)
+    assert not est.wheels_stale(59.99 + 0.4)  # 0.89 s after the last speed: not stale yet
+    assert est.wheels_stale(59.99 + 2.0)
+    assert est.meter.theta is not None
+    assert est.updates["theta"] >= 20  # every 5th speed (2.5 s) after the filters settle
+
+
+def test_the_noise_of_a_quantized_speed_is_at_least_its_quantization() -> None:
+    q = 1.0 * KMH
+    monitor = WhiteNoiseMonitor(initial_std=0.05, floor_std=0.005)
+    for k in range(400):  # a slow ramp read at 1 km/h: held values, then one step
+        monitor.add(round((10.0 + 0.002 * k) / q) * q)
+    assert monitor.quantum == pytest.approx(q)
+    assert monitor.std == pytest.approx(q / math.sqrt(12.0))
+    fine = WhiteNoiseMonitor(initial_std=0.05, floor_std=0.005)
+    rng = np.random.default_rng(1)
+    for k in range(400):  # continuous noise: no quantum to speak of, the learned noise
+        fine.add(10.0 + 0.02 * rng.normal())
+    assert 0.015 < fine.std < 0.025
+
+
+def test_from_a_known_start_the_window_grows_and_finds_scale_and_position() -> None:
+    """A 1 % short odometer over 400 m of road from a known start: the growing window's
+    fix gives the position to a metre and eps to 0.25 %, long before a sliding window of
+    800 m is full."""
+    gm = hilly_map()
+    matcher = GradeProfileMatcher(gm, MatchConfig())
+    s0, eps = 500.0, -0.01
+    matcher.start_at(s0)
+    fix, s_fix = None, math.nan
+    for odo in np.arange(s0, s0 + 400.0, 2.0):
+        s_true = s0 + (odo - s0) / (1.0 + eps)
+        matcher.add(float(odo), math.asin(float(gm.grade_at(s_true))) + 0.02)  # + a bias
+        if matcher.due():
+            fix, s_fix = matcher.match_from_start(float(odo), s0, 0.5, 0.0, 0.01), s_true
+    assert fix is not None and matcher.growing
+    assert abs(fix.s_m - s_fix) < 1.0
+    assert abs(fix.eps - eps) < 0.0025
+    assert fix.cov[0] > 0.0 and fix.cov[3] > 0.0
