@@ -53,7 +53,7 @@ def test_from_a_known_start_the_window_grows_and_finds_scale_and_position() -> N
     fix gives the position to a metre and eps to 0.25 %, long before a sliding window of
     800 m is full."""
     gm = hilly_map()
-    matcher = GradeProfileMatcher(gm, MatchConfig())
+    matcher = GradeProfileMatcher(gm, MatchConfig(grow=True))
     s0, eps = 500.0, -0.01
     matcher.start_at(s0)
     fix, s_fix = None, math.nan

@@ -189,7 +189,9 @@ class Estimator:
         theta = self.meter.theta
         if theta is None or not self._theta_due(t, filt.x[0]):
             return
-        self._match(theta, v_m)
+        growing = self.matcher is not None and self.matcher.growing
+        if not growing or self.meter.settled(t):  # a growing window takes no transient
+            self._match(theta, v_m)
         if self.config.theta_updates and self.located:
             inn = filt.update_theta(theta, self.meter.delay_s, self._theta_std)
             if inn is not None:

@@ -63,7 +63,9 @@ class MatchConfig:
     # map that is the road itself, as in the paper's simulation)
     detrend: bool = True
     # from a known start: the window grows from it, fixes of (s, eps) from min_window_m
-    grow: bool = True
+    # (off by default: on the bundled drives, which start at the map's start, it makes
+    # the first kilometres worse; the ``outage`` experiment turns it on)
+    grow: bool = False
     min_window_m: float = 200.0
     grow_max_m: float = 3000.0  # the growing window's longest (then the sliding fixes)
     grow_every_m: float = 100.0
@@ -192,9 +194,10 @@ class GradeProfileMatcher:
         th_buf = np.fromiter(self._theta, float)
         self._last_fix_s = float(s_buf[-1])
         now = s_odo_now - self.origin
-        grid = np.arange(0.0, float(s_buf[-1]) - self.origin + 1e-9, c.spacing_m)
-        if s_buf[0] > self.origin + c.spacing_m or grid.size < 8:
-            return None  # the start's samples are gone: no growing window
+        first = max(float(s_buf[0]) - self.origin, 0.0)  # the first samples (settled)
+        grid = np.arange(first, float(s_buf[-1]) - self.origin + 1e-9, c.spacing_m)
+        if grid.size < 8:
+            return None
         measured = np.interp(self.origin + grid, s_buf, th_buf)
         measured = self._highpass(measured[None, :])[0]
         half_e = 3.0 * eps_std
@@ -254,7 +257,10 @@ class GradeProfileMatcher:
     def _highpass(self, rows: Array) -> Array:
         """Each row minus its moving average over ``highpass_m`` (the average of the
         samples inside the row near its ends): the long waves, where a map from elevation
-        data has its error, and any offset (accelerometer bias) are removed."""
+        data has its error, and any offset (accelerometer bias) are removed. Without
+        ``detrend`` (an exact map, whose long hills are real road) only the mean."""
+        if not self.config.detrend:
+            return rows - rows.mean(axis=1, keepdims=True)
         width = self.config.highpass_m / self.config.spacing_m
         half = max(int(round(width / 2.0)), 1)
         n = rows.shape[1]

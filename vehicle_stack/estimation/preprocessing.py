@@ -91,6 +91,7 @@ class InclinationMeter:
     _vel: StreamingLowPass = field(init=False)
     _a_f: float | None = field(default=None, init=False)
     _v_f: float | None = field(default=None, init=False)
+    _t_first: float | None = field(default=None, init=False)  # first speed since a reset
     _gain_a2: float = field(default=0.0, init=False)
     _gain_dv2: float = field(default=0.0, init=False)
     _enbw_hz: float = field(default=1.0, init=False)
@@ -131,6 +132,8 @@ class InclinationMeter:
         self._a_f = self._acc(a_sensor)
 
     def speed(self, t: float, v_m: float) -> None:
+        if self._t_first is None:
+            self._t_first = t
         v_f = self._vel(v_m)
         if self._v_f is not None and self._t_v is not None and t > self._t_v:
             self.dv_dt = (v_f - self._v_f) / (t - self._t_v)
@@ -140,7 +143,14 @@ class InclinationMeter:
         """Forget the filter state (after a gap in either signal)."""
         self._acc = StreamingLowPass(self.cutoff_hz, self.imu_rate_hz)
         self._vel = StreamingLowPass(self.cutoff_hz, self.wheel_rate_hz)
-        self._a_f = self._v_f = self._t_v = self.dv_dt = None
+        self._a_f = self._v_f = self._t_v = self.dv_dt = self._t_first = None
+
+    def settled(self, t: float) -> bool:
+        """The filters' start-up transient is over at t: three time constants of the
+        cutoff (6 s at 0.5 Hz) since the first speed after a (re)start. The filters start
+        in steady state at their first input, so a car accelerating then reads its
+        acceleration as grade until they catch up."""
+        return self._t_first is not None and t - self._t_first >= 3.0 / self.cutoff_hz
 
     @property
     def theta(self) -> float | None:
