@@ -43,7 +43,7 @@ def test_the_noise_of_a_quantized_speed_is_at_least_its_quantization() -> None:
     assert monitor.std == pytest.approx(q / math.sqrt(12.0))
     fine = WhiteNoiseMonitor(initial_std=0.05, floor_std=0.005)
     rng = np.random.default_rng(1)
-    for k in range(400):  # continuous noise: no quantum to speak of, the learned noise
+    for _ in range(400):  # continuous noise: no quantum to speak of, the learned noise
         fine.add(10.0 + 0.02 * rng.normal())
     assert 0.015 < fine.std < 0.025
 

@@ -46,7 +46,9 @@ def seed_list(text: str) -> list[int]:
 def run(args: argparse.Namespace) -> dict[str, Any] | None:
     from vehicle_stack.experiments import render_experiment, run_experiment
 
-    result = run_experiment(args.name, Path(args.out), args.runs, args.seeds)
+    # seeds only when given: run_experiment(name, out, runs) stays the call without them
+    seeds = {} if args.seeds is None else {"seeds": args.seeds}
+    result = run_experiment(args.name, Path(args.out), args.runs, **seeds)
     withdrawn = result.get("withdrawn_checks", ())  # shown, not judged
     failed = [k for k, ok in result.get("acceptance", {}).items() if not ok and k not in withdrawn]
     if failed:  # the result is printed all the same; the exit code says it failed

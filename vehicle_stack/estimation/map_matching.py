@@ -262,7 +262,7 @@ class GradeProfileMatcher:
         if not self.config.detrend:
             return rows - rows.mean(axis=1, keepdims=True)
         width = self.config.highpass_m / self.config.spacing_m
-        half = max(int(round(width / 2.0)), 1)
+        half = max(round(width / 2.0), 1)
         n = rows.shape[1]
         csum = np.concatenate([np.zeros((rows.shape[0], 1)), np.cumsum(rows, axis=1)], axis=1)
         idx = np.arange(n)

@@ -63,11 +63,9 @@ def run_experiment(
     if seeds is not None and not experiment.seeds:
         raise InputError(f"experiment {name} takes no --seeds (use --runs)")
     mod = importlib.import_module(f"vehicle_stack.experiments.{experiment.module}")
-    result: dict[str, Any]
-    if experiment.seeds:
-        result = mod.run(out_dir, runs, seeds)
-    else:
-        result = mod.run(out_dir, runs)
+    result: dict[str, Any] = (
+        mod.run(out_dir, runs, seeds) if experiment.seeds else mod.run(out_dir, runs)
+    )
     return result
 
 

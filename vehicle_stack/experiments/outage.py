@@ -53,9 +53,7 @@ class Track:
     err_vi: Array  # velocity integration's error
 
 
-def sensor_streams(
-    scenario: Scenario, truth: Truth
-) -> tuple[Array, Array, Array, Array]:
+def sensor_streams(scenario: Scenario, truth: Truth) -> tuple[Array, Array, Array, Array]:
     """(t_imu, a_sensor, t_wheel, v_m) as decoded: the IMU at its rate from the plant, the
     four wheels at the car's own rate (interpolated from the plant), their mean v_m."""
     rng = np.random.default_rng([scenario.seed, 0x5E45])
@@ -218,15 +216,10 @@ def render(result: dict[str, Any]) -> str:
         )
         + f" {100 * result['coverage_2sigma']:>4.0f}%"
     )
+    finals = " / ".join(f"{result[f'ratio_final_{km}km']:.2f}" for km in (1, 2, 3))
     lines.append(
-        "ratio map-aided / VI: RMSE 1 km %.2f, |final| 1/2/3 km %.2f / %.2f / %.2f (target <= %.1f)"
-        % (
-            result["ratio_rmse_1km"],
-            result["ratio_final_1km"],
-            result["ratio_final_2km"],
-            result["ratio_final_3km"],
-            MAX_RATIO,
-        )
+        f"ratio map-aided / VI: RMSE 1 km {result['ratio_rmse_1km']:.2f}, "
+        f"|final| 1/2/3 km {finals} (target <= {MAX_RATIO})"
     )
     return "\n".join(lines)
 
