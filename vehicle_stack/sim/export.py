@@ -43,7 +43,15 @@ def simulate_to_log(scenario_name: str, seed: int, out: Path) -> dict[str, Any]:
         float(frames[-1].timestamp - frames[0].timestamp),
         float(truth.s[-1] - truth.s[0]),
         sensors=_jsonable(scenario.sensors.__dict__),
+        **_starts(scenario),
     )
+
+
+def _starts(scenario: Scenario) -> dict[str, float]:
+    """Where the drive starts and (outage family) where the GPS is lost, for a replay's
+    ``[estimator] s0_m`` when the drive does not start at the map's start."""
+    keys = {"start_m": scenario.start_m, "outage_start_m": scenario.outage_start_m}
+    return {k: v for k, v in keys.items() if v is not None}
 
 
 def write_manifest(
