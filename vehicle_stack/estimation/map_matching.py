@@ -24,11 +24,13 @@ From a known start (the paper's use case: the GPS lost at a known position) the 
 need not fill first: it **grows from the start** (``grow``). From ``min_window_m`` of
 odometer distance on, every ``grow_every_m``, the whole stretch since the start is
 compared with the map for each candidate odometer scale error eps and start error delta
-(s(odo) = s0 + delta + (odo - odo0) / (1 + eps)); the map's gain and an offset (the
-accelerometer bias) are fitted for each candidate, so neither moves the fix. The
+(s(odo) = s0 + delta + (odo - odo0) / (1 + eps)). Both profiles lose their waves longer
+than ``highpass_m`` (where an elevation map's error is) and their offset (the
+accelerometer bias); the map's gain is fitted for each candidate. The
 candidates' profile likelihood (residual variance inflated for the residuals'
 correlation) times the priors of eps and delta gives the posterior of (s now, eps): a
-:class:`ScaledFix`. Once the window is full the sliding fixes take over.
+:class:`ScaledFix`. After ``grow_max_m`` the sliding fixes take over. Off by default
+(``grow``): the bundled drives, which start at the map's start, got worse with it.
 Pure numpy: arrays in, a fix out.
 """
 
@@ -222,8 +224,9 @@ class GradeProfileMatcher:
         k = int(np.argmin(ssr))
         resid = measured - gain[k] * profile[k]
         resid_var = max(float(ssr[k]) / max(grid.size - 3, 1), 1e-12)
-        # independent samples in the window: the residual's own correlation, and never
-        # more than one per map-error correlation length
+        # independent samples in the window: from the residual's own correlation (one per
+        # 150 m of road, the map error's correlation, was tried: flatter, 0.82x against
+        # 0.73x of velocity integration's RMSE on outage seeds 1-10, coverage 100 %)
         factor = _correlation_factor(resid)
         n_eff = grid.size / factor
         loglik = -0.5 * n_eff * ssr / (grid.size * resid_var)
