@@ -5,6 +5,7 @@ Stateless: the checks that need history (counters, timeouts) live in ``rx_checks
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -36,6 +37,9 @@ class RxMessage:
     roles: tuple[str, ...]
     dbc_message: cantools.database.can.Message
     layout: MessageLayout | None  # shift-and-mask decode (None: cantools decodes)
+    # a multiplexed message: its signals outside the multiplexing (the multiplexor itself),
+    # read when the multiplexor has a value the DBC does not define (None: not multiplexed)
+    mux_base: MessageLayout | None
     counter: SplitField | None
     checksum: SplitField | None
     checksum_fn: ChecksumFn | None
@@ -83,6 +87,7 @@ class Codec:
         self._acc = profile.acceleration
         self._ref = profile.reference
         self._check_signals()
+        self._check_multiplexing()
         self._own_ids = {
             (self.messages[n].frame_id, self.messages[n].is_extended_frame) for n in own
         }
@@ -111,6 +116,15 @@ class Codec:
             msg = self._message(name)
             for sig in signals:
                 self._signal_check(msg, sig)
+
+    def _check_multiplexing(self) -> None:
+        """Wheel speeds and acceleration may be multiplexed signals (an OBD-II PID), the
+        reference may not: its frames must each carry a position."""
+        ref = self.profile.reference
+        if ref is not None and self._message(ref.message).is_multiplexed():
+            raise InputError(
+                f"{self.profile.path}: reference message {ref.message!r} is multiplexed"
+            )
 
     def _message(self, name: str) -> cantools.database.can.Message:
         try:
@@ -159,6 +173,7 @@ class Codec:
             roles=roles,
             dbc_message=msg,
             layout=message_layout(msg),
+            mux_base=_mux_base(msg),
             counter=self._field(msg, checks.counter),
             checksum=self._field(msg, checks.checksum),
             checksum_fn=checksum_fn,
@@ -200,7 +215,10 @@ class Codec:
         """Decode and verify the checksum; raises Rejected.
 
         A message of plain integer signals is read by shift and mask (bit_layout: the
-        same values as cantools, about twice as fast); any other goes through cantools."""
+        same values as cantools, about twice as fast); any other goes through cantools.
+        A multiplexed message gives the signals its multiplexor selects; a multiplexor
+        value the DBC does not define (an OBD-II PID it does not list) is not an error:
+        the frame gives its signals outside the multiplexing only."""
         raw = bytes(data)
         layout = rx.layout
         if layout is not None and len(raw) == layout.length:
@@ -208,26 +226,34 @@ class Codec:
         else:
             try:
                 decoded = rx.dbc_message.decode(raw, decode_choices=False, scaling=True)
+                values = dict(decoded)  # type: ignore[arg-type]
             except Exception:  # cantools: bad length or data for this message
-                raise Rejected("decode_error") from None
-            values = dict(decoded)  # type: ignore[arg-type]
+                if rx.mux_base is None or len(raw) != rx.mux_base.length:
+                    raise Rejected("decode_error") from None
+                values = decode_frame(rx.mux_base, raw)
         ck, ctr = rx.checksum, rx.counter
         if rx.checksum_fn is not None and ck is not None:
             ctr_mask = ctr.mask if ctr is not None else bytes(len(raw))
             if ck.value(values) != rx.checksum_fn(rx.frame_id, raw, ck.mask, ctr_mask):
                 raise Rejected("checksum")
-        for sig, wanted in rx.valid:
-            if int(values[sig]) != wanted:
+        for sig, wanted in rx.valid:  # a multiplexed signal is checked where it is present
+            if sig in values and int(values[sig]) != wanted:
                 raise Rejected("signal_invalid")
         for sig, marker in rx.invalid:
-            if abs(values[sig] - marker) < 1e-9:
+            if sig in values and abs(values[sig] - marker) < 1e-9:
                 raise Rejected("signal_invalid")
         return values
 
     def measurements(self, rx: RxMessage, t: float, values: dict[str, float]) -> list[Measurement]:
-        """Typed measurements of a decoded frame (a message may serve several roles)."""
+        """Typed measurements of a decoded frame (a message may serve several roles).
+
+        A multiplexed frame whose multiplexor selects other signals than a role's (an
+        OBD-II response to another PID than the vehicle speed's) is a good frame that
+        measures nothing for that role."""
         out: list[Measurement] = []
         for role in rx.roles:
+            if rx.mux_base is not None and not self._selected(role, values):
+                continue
             if role == ROLE_WHEEL_SPEEDS:
                 ws, k = self._ws, self._ws.scale
                 out.append(
@@ -251,6 +277,16 @@ class Codec:
                 if not math.isfinite(v):
                     raise Rejected("non_finite")
         return out
+
+    def _selected(self, role: str, values: dict[str, float]) -> bool:
+        """The role's signals are in a multiplexed frame's values (the reference is
+        never multiplexed: ``_check_multiplexing``)."""
+        if role == ROLE_WHEEL_SPEEDS:
+            ws = self._ws
+            return all(sig in values for sig in (ws.fl, ws.fr, ws.rl, ws.rr))
+        if role == ROLE_ACCELERATION:
+            return self._acc.signal in values
+        return True
 
     def encode(self, name: str, values: dict[str, float], counter: int = 0) -> bytes:
         """Encode one message of the profile's DBC with its counter and checksum.
@@ -300,6 +336,16 @@ class Codec:
             is_extended_id=msg.is_extended_frame,
             data=self.encode(name, values, counter),
         )
+
+
+def _mux_base(msg: cantools.database.can.Message) -> MessageLayout | None:
+    """The layout of a multiplexed message's signals outside the multiplexing."""
+    if not msg.is_multiplexed():
+        return None
+    base = [copy.copy(s) for s in msg.signals if s.multiplexer_ids is None]
+    for sig in base:
+        sig.is_multiplexer = False  # a plain signal of the layout
+    return message_layout(cantools.database.can.Message(msg.frame_id, msg.name, msg.length, base))
 
 
 def _floats(m: Measurement) -> tuple[float, ...]:

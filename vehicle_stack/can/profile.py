@@ -55,6 +55,18 @@ class ReferenceSignals:
 
 
 @dataclass(frozen=True)
+class AltitudeSignals:
+    """The GNSS altitude beside the ``[reference]`` position (``map track``: the grade map
+    from the bus GNSS): its message, the altitude in m, a valid flag (a fix counts only
+    where it is nonzero) and the vertical accuracy in m."""
+
+    message: str
+    altitude: str
+    valid: str | None = None
+    accuracy: str | None = None
+
+
+@dataclass(frozen=True)
 class CommandSignals:
     message: str
     force: str
@@ -80,6 +92,7 @@ class Profile:
     description: str = ""
     messages: dict[str, MessageChecks] = field(default_factory=dict)
     reference: ReferenceSignals | None = None
+    reference_altitude: AltitudeSignals | None = None
     command: CommandSignals | None = None
     status: StatusSignals | None = None
     path: str = ""  # the file it was read from (set by load_profile)

@@ -21,15 +21,23 @@ LOG_SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc", ".mf4")
 
 
 def log_stem(path: Path) -> Path:
-    """``drive.log.gz`` -> ``drive``: where the manifest, map and route files sit beside it."""
-    name = path.name
-    if name.endswith(".gz"):
-        name = name[:-3]
+    """``drive.log.gz`` -> ``drive``: where the manifest, map and route files sit beside it
+    (the suffix in any case: ``x.MF4`` -> ``x``; a folder of a drive's files is its own stem)."""
+    name = _unzipped(path.name)
     for suffix in LOG_SUFFIXES:
-        if name.endswith(suffix):
+        if name.lower().endswith(suffix):
             name = name[: -len(suffix)]
             break
     return path.with_name(name)
+
+
+def _unzipped(name: str) -> str:
+    return name[:-3] if name.lower().endswith(".gz") else name
+
+
+def is_log_file(path: Path) -> bool:
+    """A file name with a log suffix (any case, optionally .gz)."""
+    return _unzipped(path.name).lower().endswith(LOG_SUFFIXES)
 
 
 def check_writable(path: Path) -> None:
@@ -38,16 +46,14 @@ def check_writable(path: Path) -> None:
     import importlib.util
 
     _check_suffix(path)
-    name = path.name[:-3] if path.name.endswith(".gz") else path.name
-    if name.endswith(".mf4") and importlib.util.find_spec("asammdf") is None:
+    if _base_suffix(path) == ".mf4" and importlib.util.find_spec("asammdf") is None:
         raise InputError(
             f"{path}: format needs an optional dependency: asammdf (pip install asammdf)"
         )
 
 
 def _check_suffix(path: Path) -> None:
-    name = path.name[:-3] if path.name.endswith(".gz") else path.name
-    if not name.endswith(LOG_SUFFIXES):
+    if not is_log_file(path):
         raise InputError(
             f"{path}: unknown log format (use one of {', '.join(LOG_SUFFIXES)}, optionally .gz)"
         )
@@ -84,8 +90,23 @@ class SkippedRecord:
 
 
 @dataclass
+class LogPart:
+    """One file of a log read so far: its frames and the first and last timestamps."""
+
+    path: Path
+    frames: int = 0
+    first_t: float | None = None
+    last_t: float | None = None
+
+
+@dataclass
 class LogFrames:
     """The frames of a log in file order, and the records skipped on the way.
+
+    A log is one file, or a folder of one drive's files (a CANedge logger writes a drive
+    as 10-minute ``.MF4`` files): its log files in name order, read as one log (the
+    ``files`` of the folder; the frame count runs on across them). ``parts`` says, after
+    the frames, how many came from each file and their first and last timestamps.
 
     A record the reader cannot parse is an InputError naming the file, the record number
     and (text logs) the line, unless ``skip_bad``: then it is counted in ``skipped`` and
@@ -101,12 +122,28 @@ class LogFrames:
     path: Path
     skip_bad: bool = False
     skipped: list[SkippedRecord] = field(default_factory=list)
+    files: list[Path] = field(default_factory=list)  # empty: ``path`` is the one file
+    parts: list[LogPart] = field(default_factory=list)
 
     def __iter__(self) -> Iterator[can.Message]:
         self.skipped.clear()
-        if _base_suffix(self.path) in TEXT_SUFFIXES:
-            return self._checked(self._text_frames())
-        return self._checked(self._binary_frames())
+        self.parts.clear()
+        return self._checked(self._all_frames())
+
+    def _all_frames(self) -> Iterator[can.Message]:
+        n = 0  # frames before this file: a skipped record is numbered among the frames
+        for path in self.files or [self.path]:
+            part = LogPart(path)
+            self.parts.append(part)
+            text = _base_suffix(path) in TEXT_SUFFIXES
+            frames = self._text_frames(path, n) if text else self._binary_frames(path, n)
+            for frame in frames:
+                if part.first_t is None:
+                    part.first_t = frame.timestamp
+                part.last_t = frame.timestamp
+                part.frames += 1
+                yield frame
+            n += part.frames
 
     def _checked(self, frames: Iterator[can.Message]) -> Iterator[can.Message]:
         n = 0
@@ -116,42 +153,40 @@ class LogFrames:
         if n == 0:
             raise InputError(f"{self.path}: no frames in log")
 
-    def _bad(self, n: int, line: int | None, exc: BaseException) -> None:
+    def _bad(self, path: Path, n: int, line: int | None, exc: BaseException) -> None:
         where = f"record {n + 1}" + (f" (line {line})" if line is not None else "")
         if not self.skip_bad:
-            raise InputError(f"{self.path}: {where}: unreadable: {exc}") from None
+            raise InputError(f"{path}: {where}: unreadable: {exc}") from None
         self.skipped.append(SkippedRecord(n + 1, line, str(exc)))
-        log.warning("%s: %s: unreadable, skipped: %s", self.path, where, exc)
+        log.warning("%s: %s: unreadable, skipped: %s", path, where, exc)
 
-    def _binary_frames(self) -> Iterator[can.Message]:
-        n = 0
-        reader = _open_reader(self.path, str(self.path))
+    def _binary_frames(self, path: Path, n: int) -> Iterator[can.Message]:
+        reader = _open_reader(path, str(path))
         try:
             for frame in reader:
                 n += 1
                 yield frame
         except Exception as exc:  # the readers raise what their parsers raise
-            self._bad(n, None, exc)
+            self._bad(path, n, None, exc)
             return
         finally:
             reader.stop()
-        missing = _missing_bytes(self.path, reader)
+        missing = _missing_bytes(path, reader)
         if missing:  # python-can ends a truncated BLF quietly, as if it were complete
-            self._bad(n, None, ValueError(f"truncated: {missing} bytes missing at the end"))
+            self._bad(path, n, None, ValueError(f"truncated: {missing} bytes missing at the end"))
 
-    def _text_frames(self) -> Iterator[can.Message]:
-        opener = gzip.open if self.path.name.endswith(".gz") else open
+    def _text_frames(self, path: Path, n: int) -> Iterator[can.Message]:
+        opener = gzip.open if path.name.lower().endswith(".gz") else open
         try:
-            text = opener(self.path, "rt", encoding="utf-8", errors="surrogateescape")
+            text = opener(path, "rt", encoding="utf-8", errors="surrogateescape")
         except OSError as exc:
-            raise InputError(f"{self.path}: cannot open log: {exc.strerror or exc}") from None
-        n = 0
+            raise InputError(f"{path}: cannot open log: {exc.strerror or exc}") from None
         header: list[str] | None = None
         with text:
             lines = _Lines(text, [], 0)
             while True:
                 try:
-                    for frame in _open_reader(self.path, lines):
+                    for frame in _open_reader(path, lines):
                         if header is None:  # the lines handed out before the frame's own
                             header = (lines.seen or [])[:-1]
                             lines.seen = None
@@ -160,9 +195,9 @@ class LogFrames:
                     return
                 except Exception as exc:  # the readers raise what their parsers raise
                     if lines.read_error is not None:  # the file itself (a cut or bad .gz)
-                        self._bad(n, lines.number + 1, lines.read_error)
+                        self._bad(path, n, lines.number + 1, lines.read_error)
                         return
-                    self._bad(n, lines.number, exc)
+                    self._bad(path, n, lines.number, exc)
                 if header is not None:
                     lines = _Lines(text, header, lines.number)
                 else:  # bad before the first frame: the lines before the bad one
@@ -211,14 +246,13 @@ class _Lines:
 def _missing_bytes(path: Path, reader: MessageReader) -> int:
     """How much shorter a BLF is than its header says (0 when not a BLF, compressed with
     gzip, or its writer never finished the header)."""
-    if not isinstance(reader, can.BLFReader) or path.name.endswith(".gz"):
+    if not isinstance(reader, can.BLFReader) or path.name.lower().endswith(".gz"):
         return 0
     return max(int(reader.file_size) - path.stat().st_size, 0)
 
 
 def _base_suffix(path: Path) -> str:
-    name = path.name[:-3] if path.name.endswith(".gz") else path.name
-    return Path(name).suffix.lower()
+    return Path(_unzipped(path.name)).suffix.lower()
 
 
 def _open_reader(path: Path, source: str | _Lines) -> MessageReader:
@@ -235,10 +269,24 @@ def _open_reader(path: Path, source: str | _Lines) -> MessageReader:
 
 
 def read_log(path: Path, skip_bad: bool = False) -> LogFrames:
-    """The frames of a log (see LogFrames); the file is checked before this returns."""
+    """The frames of a log (see LogFrames): a file, or a folder of one drive's log files
+    (read in name order as one log); each file is checked before this returns."""
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.is_file() and is_log_file(p))
+        if not files:
+            raise InputError(
+                f"{path}: a folder without log files ({', '.join(LOG_SUFFIXES)}, any case)"
+            )
+        for f in files:
+            _check_file(f)
+        return LogFrames(path, skip_bad, files=files)
     _check_suffix(path)
+    _check_file(path)
+    return LogFrames(path, skip_bad)
+
+
+def _check_file(path: Path) -> None:
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty log")
-    return LogFrames(path, skip_bad)
