@@ -4,6 +4,7 @@ tests/system/test_format_coverage.py; the frames of a simulated log: tests/sim/t
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -12,7 +13,8 @@ import can
 import numpy as np
 import pytest
 
-from tests.conftest import PaperTruth, ReplayRun, SimulatedLog, run_cli, simulate_json
+from tests.bad_input.helpers import PAPER, with_sidecars
+from tests.conftest import PaperTruth, ReplayRun, SimulatedLog, replay_json, run_cli, simulate_json
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.errors import InputError
 from vehicle_stack.io.logs import log_stem, read_log, write_log
@@ -141,3 +143,83 @@ def test_log_stem() -> None:
     assert log_stem(Path("/a/drive.log.gz")) == Path("/a/drive")
     assert log_stem(Path("/a/drive.blf")) == Path("/a/drive")
     assert log_stem(Path("/a/drive.v2.asc")) == Path("/a/drive.v2")
+    assert log_stem(Path("/a/00000001-60FE3F04.MF4")) == Path("/a/00000001-60FE3F04")
+    assert log_stem(Path("/a/drive.LOG.GZ")) == Path("/a/drive")
+    assert log_stem(Path("/a/00000164")) == Path("/a/00000164")  # a folder: its own stem
+
+
+# ------------------------------------------------------ MF4, and a drive split into files
+def paper_frames(n: int) -> list[can.Message]:
+    return list(itertools.islice(read_log(PAPER), n))
+
+
+def test_mf4_round_trip_upper_case_suffix(tmp_path: Path) -> None:
+    """asammdf is a dependency: MF4 is written and read back (``.MF4`` as a CANedge names
+    it), the same frames, timestamps to the microsecond."""
+    frames = paper_frames(500)
+    out = tmp_path / "00000001-60FE3F04.MF4"
+    assert write_log(out, frames) == 500
+    back = list(read_log(out))
+    assert [(f.arbitration_id, bytes(f.data)) for f in back] == [
+        (f.arbitration_id, bytes(f.data)) for f in frames
+    ]
+    assert np.max(np.abs([a.timestamp - b.timestamp for a, b in zip(back, frames)])) < 1e-6
+
+
+def split_drive(tmp_path: Path, n: int, cuts: tuple[int, ...], names: tuple[str, ...]) -> Path:
+    """The first n frames of paper-sim as a folder of files cut at ``cuts`` (the folder
+    has the drive's manifest, map and route beside it, as a log file would)."""
+    folder = with_sidecars(tmp_path, "drive")
+    folder.mkdir()
+    lines = PAPER.read_text().splitlines(keepends=True)[:n]
+    bounds = (0, *cuts, n)
+    for name, a, b in zip(names, bounds[:-1], bounds[1:], strict=True):
+        (folder / name).write_text("".join(lines[a:b]))
+    return folder
+
+
+def test_a_folder_reads_as_one_log_in_name_order(tmp_path: Path) -> None:
+    names = ("00000001-A.log", "00000002-B.LOG", "00000003-C.log")
+    folder = split_drive(tmp_path, 3000, (1000, 2000), names)
+    (folder / "notes.txt").write_text("not a log\n")
+    one = paper_frames(3000)
+    frames = read_log(folder)
+    got = list(frames)
+    assert [(f.timestamp, f.arbitration_id, bytes(f.data)) for f in got] == [
+        (f.timestamp, f.arbitration_id, bytes(f.data)) for f in one
+    ]
+    assert [(p.path.name, p.frames) for p in frames.parts] == [(n, 1000) for n in names]
+    for before, after in zip(frames.parts, frames.parts[1:]):
+        assert before.last_t is not None and after.first_t is not None
+        assert 0 <= after.first_t - before.last_t < 0.05  # continuous across the boundary
+
+
+def test_a_folder_replays_as_the_one_file_it_was_cut_from(tmp_path: Path) -> None:
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    folder = split_drive(tmp_path / "a", 4000, (1500,), ("00000001.LOG", "00000002.log"))
+    whole = with_sidecars(tmp_path / "b", "drive.log")
+    whole.write_text("".join(PAPER.read_text().splitlines(keepends=True)[:4000]))
+    split, one = replay_json(folder), replay_json(whole)
+    assert split["frames"] == one["frames"] == 4000
+    for key in ("frames_used", "frames_rejected", "commands_sha256", "timestamp_gaps"):
+        assert split[key] == one[key], key
+    assert split["control"]["commands"] > 0
+
+
+def test_a_bad_file_in_a_folder_is_named(tmp_path: Path) -> None:
+    folder = split_drive(tmp_path, 2000, (1000,), ("00000001.log", "00000002.log"))
+    (folder / "00000002.log").write_text("(1.0) can0 12#zz\n")
+    with pytest.raises(InputError, match="00000002.log: record 1001"):
+        list(read_log(folder))
+    frames = read_log(folder, skip_bad=True)
+    assert len(list(frames)) == 1000 and [r.record for r in frames.skipped] == [1001]
+    (folder / "00000003.log").write_text("")
+    with pytest.raises(InputError, match="00000003.log: empty log"):
+        read_log(folder)
+
+
+def test_a_folder_without_logs_is_an_input_error(tmp_path: Path) -> None:
+    (tmp_path / "readme.txt").write_text("x")
+    with pytest.raises(InputError, match="a folder without log files"):
+        read_log(tmp_path)

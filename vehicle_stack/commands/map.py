@@ -1,5 +1,5 @@
-"""``vehicle-stack map build TRACK``: a grade map from a GPX or CSV elevation track (``map``
-has this one subcommand)."""
+"""``vehicle-stack map build TRACK``: a grade map from a GPX or CSV elevation track;
+``vehicle-stack map track LOG``: the GNSS track on a log's bus as such a CSV."""
 
 from __future__ import annotations
 
@@ -37,6 +37,28 @@ def add_parser(subparsers: Subparsers) -> None:
     )
     add_json(pb)
     pb.set_defaults(func=run)
+    pt = msub.add_parser(
+        "track",
+        help="the GNSS track on a log's bus (the profile's [reference] and "
+        "[reference_altitude]) as a CSV t_s,lat_deg,lon_deg,alt_m for map build",
+    )
+    pt.add_argument("log", metavar="LOG", help="CAN log, or a folder of one drive's log files")
+    pt.add_argument("--profile", required=True, help="vehicle profile name or .toml path")
+    pt.add_argument("--out", required=True, metavar="TRACK.csv", help="track CSV to write")
+    pt.add_argument(
+        "--max-accuracy",
+        type=positive_float,
+        default=10.0,
+        help="drop fixes whose horizontal accuracy is over this, m",
+    )
+    pt.add_argument(
+        "--max-altitude-accuracy",
+        type=positive_float,
+        default=10.0,
+        help="drop fixes whose vertical accuracy is over this, m",
+    )
+    add_json(pt)
+    pt.set_defaults(func=run_track)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -68,5 +90,47 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "held_altitude": report.held_altitude,
         "altitude_readings": report.altitude_readings,
         "altitude_outliers": report.altitude_outliers,
+        "out": args.out,
+    }
+
+
+def run_track(args: argparse.Namespace) -> dict[str, Any]:
+    """``map track``: the fixes kept on the log's clock; the dropped ones counted on stderr."""
+    import sys
+
+    from vehicle_stack.can.codec import Codec
+    from vehicle_stack.can.gnss_track import gnss_track
+    from vehicle_stack.can.profile import load_profile
+    from vehicle_stack.errors import InputError
+    from vehicle_stack.io.csvio import write_columns
+    from vehicle_stack.io.logs import read_log
+
+    frames = read_log(Path(args.log))
+    codec = Codec(load_profile(args.profile))
+    track = gnss_track(frames, codec, args.max_accuracy, args.max_altitude_accuracy)
+    if track.t_s.size == 0:
+        raise InputError(f"{args.log}: no valid GNSS fix ({track.fixes} position frames)")
+    write_columns(
+        Path(args.out),
+        {"t_s": track.t_s, "lat_deg": track.lat_deg, "lon_deg": track.lon_deg, "alt_m": track.alt_m},
+        {"t_s": ".4f", "lat_deg": ".7f", "lon_deg": ".7f", "alt_m": ".1f"},
+    )
+    dropped = dict(track.dropped)
+    print(
+        f"vehicle-stack: map track: {track.t_s.size} of {track.fixes} fixes kept; dropped: "
+        + ", ".join(f"{k} {v}" for k, v in dropped.items()),
+        file=sys.stderr,
+    )
+    return {
+        "fixes": track.fixes,
+        "altitude_frames": track.altitudes,
+        "kept": int(track.t_s.size),
+        "dropped": dropped,
+        "undecodable_frames": track.undecodable,
+        "frames": sum(p.frames for p in frames.parts),
+        "max_accuracy_m": args.max_accuracy,
+        "max_altitude_accuracy_m": args.max_altitude_accuracy,
+        "t_first_s": float(track.t_s[0]),
+        "t_last_s": float(track.t_s[-1]),
         "out": args.out,
     }
