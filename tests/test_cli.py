@@ -210,20 +210,6 @@ def test_numeric_option_errors_name_the_option(
     assert err == [f"vehicle-stack: {message}"]
 
 
-def test_simulate_mf4_fails_before_simulating(tmp_path: Path) -> None:
-    import importlib.util
-
-    if importlib.util.find_spec("asammdf") is not None:
-        pytest.skip("asammdf is installed: .mf4 can be written")
-    out = tmp_path / "x.mf4"
-    proc = vehicle_stack("simulate", "--scenario", "paper-sim", "--out", str(out))
-    assert proc.returncode == 2
-    assert proc.stderr.strip() == (
-        f"vehicle-stack: {out}: format needs an optional dependency: asammdf (pip install asammdf)"
-    )
-    assert not tmp_path.joinpath("x.manifest.json").exists()
-
-
 def test_experiment_exit_code_is_1_when_a_check_fails(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:

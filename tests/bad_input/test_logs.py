@@ -118,38 +118,66 @@ def test_truncated_gzip_log(tmp_path: Path, capsys, caplog) -> None:
     assert json.loads(capsys.readouterr().out)["frames"] > 100
 
 
-MF4_BUG = (
-    "BUG: logs.write_log catches ImportError and OSError only, but python-can's MF4Writer "
-    "raises NotImplementedError when asammdf is missing, so `simulate --out x.mf4` and "
-    "`replay --out-log x.mf4` (.mf4 is in LOG_SUFFIXES) end in a traceback, exit code 1"
-)
+@pytest.fixture
+def no_asammdf(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An install without asammdf (``pip install --no-deps``, or python-can alone, as
+    before it was a dependency): the import fails and python-can's MF4 reader and writer
+    raise NotImplementedError, as they do then."""
+    import can.io.mf4
+    import sys
+
+    monkeypatch.setitem(sys.modules, "asammdf", None)  # import asammdf: ImportError
+    monkeypatch.setattr(can.io.mf4, "asammdf", None)
 
 
-def _skip_if_asammdf() -> None:
-    import importlib.util
-
-    if importlib.util.find_spec("asammdf") is not None:
-        pytest.skip("asammdf is installed: .mf4 is supported here")
-
-
-def test_write_mf4_without_asammdf_is_an_input_error(tmp_path: Path) -> None:
-    _skip_if_asammdf()
+def test_write_mf4_without_asammdf_is_an_input_error(tmp_path: Path, no_asammdf: None) -> None:
     frame = can.Message(timestamp=1.0, arbitration_id=0x200, is_extended_id=False, data=bytes(8))
     with pytest.raises(InputError, match=r"x\.mf4"):
         write_log(tmp_path / "x.mf4", [frame])
 
 
-def test_replay_out_log_mf4_without_asammdf(tmp_path: Path, capsys, caplog) -> None:
-    _skip_if_asammdf()
+def test_replay_out_log_mf4_without_asammdf(tmp_path: Path, capsys, caplog, no_asammdf) -> None:
     log = short_log(tmp_path, 300)
     out = tmp_path / "out.mf4"
     assert main(["replay", str(log), "--out-log", str(out), "--json"]) == 2
     assert_one_line_naming(stderr_lines(capsys, caplog), str(out))
 
 
-def test_read_mf4_without_asammdf_is_an_input_error(tmp_path: Path, capsys, caplog) -> None:
-    _skip_if_asammdf()
+def test_read_mf4_without_asammdf_is_an_input_error(
+    tmp_path: Path, capsys, caplog, no_asammdf
+) -> None:
     log = with_sidecars(tmp_path, "x.mf4")
     log.write_bytes(b"MDF     4.10    ")
     assert main(["replay", str(log), "--json"]) == 2
     assert_one_line_naming(stderr_lines(capsys, caplog), str(log))
+
+
+def test_simulate_mf4_without_asammdf_fails_before_simulating(
+    tmp_path: Path, capsys, caplog, no_asammdf
+) -> None:
+    out = tmp_path / "x.mf4"
+    assert main(["simulate", "--scenario", "paper-sim", "--out", str(out)]) == 2
+    assert stderr_lines(capsys, caplog) == [
+        f"vehicle-stack: {out}: format needs an optional dependency: asammdf (pip install asammdf)"
+    ]
+    assert not tmp_path.joinpath("x.manifest.json").exists()
+
+
+def test_a_junk_mf4_is_one_line_of_error(tmp_path: Path) -> None:
+    """With asammdf (a dependency): a file named .MF4 that is not one is a one-line error,
+    in a process of its own: asammdf's half-built reader must not print "Exception ignored"
+    when it is collected (io/logs.py ``_release``)."""
+    import subprocess
+    import sys
+
+    log = with_sidecars(tmp_path, "x.MF4")
+    log.write_bytes(b"MDF     4.10    " + bytes(12))
+    proc = subprocess.run(
+        [sys.executable, "-m", "vehicle_stack", "replay", str(log), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert_one_line_naming(proc.stderr.splitlines(), str(log), "cannot open log")

@@ -265,7 +265,30 @@ def _open_reader(path: Path, source: str | _Lines) -> MessageReader:
     except (ImportError, NotImplementedError) as exc:
         raise InputError(f"{path}: format needs an optional dependency: {exc}") from None
     except Exception as exc:  # the readers raise what their parsers raise
-        raise InputError(f"{path}: cannot open log: {exc}") from None
+        message = str(exc)
+        _release(exc)
+    raise InputError(f"{path}: cannot open log: {message}") from None
+
+
+def _release(exc: BaseException) -> None:
+    """Free what a failed reader left half built, now and quietly: asammdf's ``MDF4`` of a
+    file it cannot parse raises AttributeError in its ``__del__`` (whenever the traceback
+    that holds it goes), which Python prints as "Exception ignored in" after the one-line
+    error. The traceback's frames are cleared and collected here under a hook that logs it."""
+    import gc
+    import sys
+    import traceback
+
+    def hook(unraisable: Any) -> None:
+        log.debug("reader cleanup: %s", unraisable.exc_value)
+
+    previous, sys.unraisablehook = sys.unraisablehook, hook
+    try:
+        traceback.clear_frames(exc.__traceback__)
+        exc.__traceback__ = None
+        gc.collect()
+    finally:
+        sys.unraisablehook = previous
 
 
 def read_log(path: Path, skip_bad: bool = False) -> LogFrames:
