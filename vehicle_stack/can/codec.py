@@ -31,6 +31,13 @@ ROLE_WHEEL_SPEEDS = "wheel_speeds"
 ROLE_ACCELERATION = "acceleration"
 ROLE_REFERENCE = "reference"
 
+# What a profile's inputs must reach for the estimate not to be flagged degraded by its
+# inputs themselves (``Codec.input_limits``): a tenth of the rate and a few times the step
+# of the paper car's bus (Hyundai WHL_SPD11: 50 Hz, 0.03125 km/h; ESP12: 0.01 m/s^2).
+MIN_WHEEL_RATE_HZ = 10.0
+MAX_SPEED_STEP_MPS = 0.1
+MAX_ACCEL_STEP_MPS2 = 0.05
+
 
 @dataclass(frozen=True)
 class RxMessage:
@@ -301,6 +308,33 @@ class Codec:
         assert ref.distance is not None
         speed = math.nan if ref.speed is None else values[ref.speed]
         return ReferencePosition(t, values[ref.distance], speed, valid)
+
+    def input_limits(self) -> dict[str, object]:
+        """The profile's speed and acceleration as the bus gives them: the wheel-speed rate
+        (profile, else DBC cycle time), the step of one raw count of each in m/s and
+        m/s^2, and ``degraded``: which of them falls short (``MIN_WHEEL_RATE_HZ``,
+        ``MAX_SPEED_STEP_MPS``, ``MAX_ACCEL_STEP_MPS2``). An OBD-II speed (2 Hz, 1 km/h)
+        is all three short of the paper car's bus: its estimate is degraded by its inputs,
+        whatever the filter does."""
+        ws, acc = self._ws, self._acc
+        speed_sig = self.messages[ws.message].get_signal_by_name(ws.fl)
+        accel_sig = self.messages[acc.message].get_signal_by_name(acc.signal)
+        rate = self.rate_hz(ws.message, math.nan)
+        speed_step = abs(float(speed_sig.scale) * ws.scale)
+        accel_step = abs(float(accel_sig.scale) * acc.scale)
+        degraded = []
+        if not rate >= MIN_WHEEL_RATE_HZ:  # NaN (no rate known) is not a claim of one
+            degraded.append("wheel_speed_rate")
+        if speed_step > MAX_SPEED_STEP_MPS:
+            degraded.append("wheel_speed_step")
+        if accel_step > MAX_ACCEL_STEP_MPS2:
+            degraded.append("accel_step")
+        return {
+            "wheel_speed_rate_hz": rate if math.isfinite(rate) else None,
+            "wheel_speed_step_mps": speed_step,
+            "accel_step_mps2": accel_step,
+            "degraded": degraded,
+        }
 
     def encode(self, name: str, values: dict[str, float], counter: int = 0) -> bytes:
         """Encode one message of the profile's DBC with its counter and checksum.

@@ -219,6 +219,7 @@ def run_replay(
     result: dict[str, Any] = {
         "log": str(inputs.log),
         "profile": inputs.profile,
+        "input_limits": codec.input_limits(),
         "inputs": inputs.files,
         "frames": pipeline.frames,
         "frames_used": pipeline.used,
