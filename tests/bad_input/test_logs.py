@@ -123,8 +123,9 @@ def no_asammdf(monkeypatch: pytest.MonkeyPatch) -> None:
     """An install without asammdf (``pip install --no-deps``, or python-can alone, as
     before it was a dependency): the import fails and python-can's MF4 reader and writer
     raise NotImplementedError, as they do then."""
-    import can.io.mf4
     import sys
+
+    import can.io.mf4
 
     monkeypatch.setitem(sys.modules, "asammdf", None)  # import asammdf: ImportError
     monkeypatch.setattr(can.io.mf4, "asammdf", None)

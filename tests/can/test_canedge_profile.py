@@ -112,7 +112,9 @@ def test_gnss_reference_is_a_fix_not_an_estimator_input(codec: Codec) -> None:
     data = msg.encode(
         {"Latitude": 56.1, "Longitude": 10.2, "PositionValid": 1, "PositionAccuracy": 3}
     )
-    (fix,) = measure(codec, can.Message(timestamp=3.0, arbitration_id=3, is_extended_id=False, data=data))
+    (fix,) = measure(
+        codec, can.Message(timestamp=3.0, arbitration_id=3, is_extended_id=False, data=data)
+    )
     assert isinstance(fix, GnssFix)
     assert (fix.lat_deg, fix.lon_deg, fix.valid, fix.accuracy_m) == pytest.approx(
         (56.1, 10.2, True, 3.0)
@@ -144,10 +146,22 @@ def gnss_frames(codec: Codec, fixes: list[tuple[float, int, float, int, float]])
     for i, (t, pv, a, av, acc) in enumerate(fixes):
         p = {"Latitude": 56.1 + i * 1e-4, "Longitude": 10.2, "PositionValid": pv}
         out.append(
-            can.Message(timestamp=t, arbitration_id=3, is_extended_id=False, data=pos.encode({**p, "PositionAccuracy": 2}))
+            can.Message(
+                timestamp=t,
+                arbitration_id=3,
+                is_extended_id=False,
+                data=pos.encode({**p, "PositionAccuracy": 2}),
+            )
         )
         a_values = {"Altitude": a, "AltitudeValid": av, "AltitudeAccuracy": acc}
-        out.append(can.Message(timestamp=t + 4e-4, arbitration_id=4, is_extended_id=False, data=alt.encode(a_values)))
+        out.append(
+            can.Message(
+                timestamp=t + 4e-4,
+                arbitration_id=4,
+                is_extended_id=False,
+                data=alt.encode(a_values),
+            )
+        )
     return out
 
 
@@ -213,3 +227,17 @@ def test_real_obd_and_imu_frames_decode_with_every_frame_accounted(codec: Codec)
     mean_a = sum(accels) / len(accels)
     assert -0.5 < mean_a < 1.0  # forward axis: not the +9.6 m/s^2 vertical
     assert not any(math.isnan(a) for a in accels)
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in PROFILE_DIR.glob("*.toml")))
+def test_input_limits_flag_the_obd_speed_only(name: str) -> None:
+    limits = Codec(load_profile(name)).input_limits()
+    if name == "canedge_obd":
+        assert limits == {
+            "wheel_speed_rate_hz": 2.0,
+            "wheel_speed_step_mps": pytest.approx(1 / 3.6),
+            "accel_step_mps2": 0.125,
+            "degraded": ["wheel_speed_rate", "wheel_speed_step", "accel_step"],
+        }
+    else:  # the paper car's bus and the others: 50-80 Hz, < 0.01 m/s, <= 0.036 m/s^2
+        assert limits["degraded"] == []

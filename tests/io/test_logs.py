@@ -163,7 +163,8 @@ def test_mf4_round_trip_upper_case_suffix(tmp_path: Path) -> None:
     assert [(f.arbitration_id, bytes(f.data)) for f in back] == [
         (f.arbitration_id, bytes(f.data)) for f in frames
     ]
-    assert np.max(np.abs([a.timestamp - b.timestamp for a, b in zip(back, frames)])) < 1e-6
+    dt = [a.timestamp - b.timestamp for a, b in zip(back, frames, strict=True)]
+    assert np.max(np.abs(dt)) < 1e-6
 
 
 def split_drive(tmp_path: Path, n: int, cuts: tuple[int, ...], names: tuple[str, ...]) -> Path:
@@ -189,7 +190,7 @@ def test_a_folder_reads_as_one_log_in_name_order(tmp_path: Path) -> None:
         (f.timestamp, f.arbitration_id, bytes(f.data)) for f in one
     ]
     assert [(p.path.name, p.frames) for p in frames.parts] == [(n, 1000) for n in names]
-    for before, after in zip(frames.parts, frames.parts[1:]):
+    for before, after in itertools.pairwise(frames.parts):
         assert before.last_t is not None and after.first_t is not None
         assert 0 <= after.first_t - before.last_t < 0.05  # continuous across the boundary
 
@@ -210,12 +211,12 @@ def test_a_folder_replays_as_the_one_file_it_was_cut_from(tmp_path: Path) -> Non
 def test_a_bad_file_in_a_folder_is_named(tmp_path: Path) -> None:
     folder = split_drive(tmp_path, 2000, (1000,), ("00000001.log", "00000002.log"))
     (folder / "00000002.log").write_text("(1.0) can0 12#zz\n")
-    with pytest.raises(InputError, match="00000002.log: record 1001"):
+    with pytest.raises(InputError, match=r"00000002\.log: record 1001"):
         list(read_log(folder))
     frames = read_log(folder, skip_bad=True)
     assert len(list(frames)) == 1000 and [r.record for r in frames.skipped] == [1001]
     (folder / "00000003.log").write_text("")
-    with pytest.raises(InputError, match="00000003.log: empty log"):
+    with pytest.raises(InputError, match=r"00000003\.log: empty log"):
         read_log(folder)
 
 

@@ -75,7 +75,7 @@ def test_map_track_writes_the_valid_fixes_on_the_logs_clock(
     t = [float(row["t_s"]) for row in rows]
     assert first_t <= t[0] and t == sorted(t)
     alt = [float(row["alt_m"]) for row in rows]
-    assert 0 < min(alt) and max(alt) < 300  # no -5400 m marker left (roads at 43-212 m)
+    assert min(alt) > 0 and max(alt) < 300  # no -5400 m marker left (roads at 43-212 m)
     lat = [float(row["lat_deg"]) for row in rows]
     assert all(55.9 < x < 56.4 for x in lat)  # near Aarhus
 

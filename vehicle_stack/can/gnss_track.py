@@ -67,7 +67,9 @@ def gnss_track(
     """The track of ``frames`` through the codec's profile (see the module docstring)."""
     p = codec.profile
     ref, alt = p.reference, p.reference_altitude
-    if ref is None or not ref.gnss or alt is None:
+    lat_sig = ref.latitude if ref is not None else None
+    lon_sig = ref.longitude if ref is not None else None
+    if ref is None or lat_sig is None or lon_sig is None or alt is None:
         raise InputError(
             f"{p.path}: map track needs a GNSS [reference] (latitude, longitude) "
             "and a [reference_altitude]"
@@ -94,9 +96,7 @@ def gnss_track(
             continue
         if key == pos_key:
             pos.t.append(float(frame.timestamp))
-            pos.value.append(
-                (v[ref.latitude], v[ref.longitude], _flag(v, ref.valid), _num(v, ref.accuracy))
-            )
+            pos.value.append((v[lat_sig], v[lon_sig], _flag(v, ref.valid), _num(v, ref.accuracy)))
         else:
             alts.t.append(float(frame.timestamp))
             alts.value.append((v[alt.altitude], _flag(v, alt.valid), _num(v, alt.accuracy)))

@@ -112,7 +112,12 @@ def run_track(args: argparse.Namespace) -> dict[str, Any]:
         raise InputError(f"{args.log}: no valid GNSS fix ({track.fixes} position frames)")
     write_columns(
         Path(args.out),
-        {"t_s": track.t_s, "lat_deg": track.lat_deg, "lon_deg": track.lon_deg, "alt_m": track.alt_m},
+        {
+            "t_s": track.t_s,
+            "lat_deg": track.lat_deg,
+            "lon_deg": track.lon_deg,
+            "alt_m": track.alt_m,
+        },
         {"t_s": ".4f", "lat_deg": ".7f", "lon_deg": ".7f", "alt_m": ".1f"},
     )
     dropped = dict(track.dropped)
