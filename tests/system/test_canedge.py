@@ -77,7 +77,7 @@ def test_map_track_writes_the_valid_fixes_on_the_logs_clock(
     alt = [float(row["alt_m"]) for row in rows]
     assert min(alt) > 0 and max(alt) < 300  # no -5400 m marker left (roads at 43-212 m)
     lat = [float(row["lat_deg"]) for row in rows]
-    assert all(55.9 < x < 56.4 for x in lat)  # near Aarhus
+    assert all(55.8 < x < 56.2 for x in lat)  # south-west of Aarhus
 
 
 def test_the_drive_replays_with_every_frame_counted(
