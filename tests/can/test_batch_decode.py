@@ -10,7 +10,7 @@ import pytest
 
 from vehicle_stack.can.batch_decode import decode_batch, frames_by_id
 from vehicle_stack.can.bit_layout import decode_frame, message_layout
-from vehicle_stack.can.codec import Codec
+from vehicle_stack.can.codec import Codec, _mux_base
 from vehicle_stack.can.dbc_loader import load_dbc
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.io.logs import read_log
@@ -54,6 +54,8 @@ def test_every_bundled_dbc_message_random_data(dbc: Path) -> None:
     fast = 0
     for msg in load_dbc(dbc).messages:
         layout = message_layout(msg)
+        if msg.is_multiplexed():
+            fast += _multiplexor_fields_as_cantools(msg, rng)
         if layout is None:
             continue
         fast += 1
@@ -66,6 +68,25 @@ def test_every_bundled_dbc_message_random_data(dbc: Path) -> None:
             for name, column in decode_batch(msg, data).items():
                 assert column.tolist() == [r[name] for r in ref], (msg.name, name)
     assert fast > 0
+
+
+def _multiplexor_fields_as_cantools(msg, rng: random.Random) -> int:
+    """A multiplexed message's signals outside the multiplexing (what the codec reads of a
+    multiplexor value the DBC does not define): cantools' values where it decodes."""
+    base = _mux_base(msg)
+    assert base is not None, msg.name
+    mux = next(s for s in msg.signals if s.is_multiplexer)
+    checked = 0
+    for f in random_frames(msg, 200, rng):
+        got = decode_frame(base, f)
+        assert set(got) == {s.name for s in msg.signals if s.multiplexer_ids is None}
+        try:
+            ref = msg.decode(f, decode_choices=False)
+        except Exception:  # a multiplexor value the DBC does not define
+            continue
+        assert got[mux.name] == ref[mux.name] and same({k: ref[k] for k in got}, got)
+        checked += 1
+    return int(checked > 0)
 
 
 def test_messages_cantools_cannot_decode_stay_with_cantools() -> None:
