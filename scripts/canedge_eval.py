@@ -82,14 +82,21 @@ def evaluate(data: Path, out: Path, kinds: list[str]) -> dict[str, Any]:
     return {"data": str(data), "kinds": kinds, "drives": drives}
 
 
+def _errors(block: dict[str, Any]) -> str:
+    nan = float("nan")
+    return " / ".join(
+        f"{block.get(k, nan):.0f}" for k in ("rmse_m", "final_error_m", "max_error_m")
+    )
+
+
 def _row(name: str, r: dict[str, Any]) -> str:
     e, v = r["estimate"], r["velocity_integration"]
-    cov = r["coverage"] * 100
+    two_sigma = e.get("within_2sigma")
+    sigma = "-" if two_sigma is None else f"{two_sigma * 100:.0f} %"
+    updates = r["estimation"]["updates"]
     return (
-        f"| {name} | {r['duration_s'] / 60:.1f} | {e.get('rmse_m', float('nan')):.0f} / "
-        f"{e.get('final_error_m', float('nan')):.0f} / {e.get('max_error_m', float('nan')):.0f} | "
-        f"{v.get('rmse_m', float('nan')):.0f} / {v.get('final_error_m', float('nan')):.0f} / "
-        f"{v.get('max_error_m', float('nan')):.0f} | {cov:.0f} % |"
+        f"| {name} | {r['duration_s'] / 60:.1f} | {_errors(e)} | {_errors(v)} | {sigma} | "
+        f"{updates.get('theta', 0)} | {r['coverage'] * 100:.0f} % |"
     )
 
 
@@ -100,8 +107,8 @@ def markdown(result: dict[str, Any]) -> str:
             f"estimator `{kind}`:",
             "",
             "| log | min | estimate RMSE / final / max, m | velocity integration RMSE / "
-            "final / max, m | GNSS fixes used |",
-            "|---|---|---|---|---|",
+            "final / max, m | estimate within 2 sigma | theta updates | GNSS fixes used |",
+            "|---|---|---|---|---|---|---|",
         ]
         for name, d in result["drives"].items():
             lines.append(_row(f"drive {name}", d["drive"][kind]))
