@@ -88,6 +88,18 @@ class ReferenceSignals:
 
 
 @dataclass(frozen=True)
+class AltitudeSignals:
+    """The GNSS altitude beside the ``[reference]`` position (``map track``: the grade map
+    from the bus GNSS): its message, the altitude in m, a valid flag (a fix counts only
+    where it is nonzero) and the vertical accuracy in m."""
+
+    message: str
+    altitude: str
+    valid: str | None = None
+    accuracy: str | None = None
+
+
+@dataclass(frozen=True)
 class CommandSignals:
     message: str
     force: str
@@ -113,6 +125,7 @@ class Profile:
     description: str = ""
     messages: dict[str, MessageChecks] = field(default_factory=dict)
     reference: ReferenceSignals | None = None
+    reference_altitude: AltitudeSignals | None = None
     command: CommandSignals | None = None
     status: StatusSignals | None = None
     # hex id -> length of the frames a real bus of this car carries, as openpilot's
