@@ -153,7 +153,10 @@ def test_two_processes_and_python_cans_logger_on_the_plugin_bus(tmp_path: Path) 
         got = json.loads(out.strip().splitlines()[-1])
         # every frame of the player, in its order
         assert got == [[f.arbitration_id, bytes(f.data).hex()] for f in frames]
-        time.sleep(1.0)
+        # the logger may still be behind: its reader thread takes the frames from the bus's
+        # queue, and stopping it drops what is still queued (a loaded host saw 649 of 650
+        # with 1 s here)
+        time.sleep(5.0)
     finally:
         logger.send_signal(signal.SIGINT)
         try:
