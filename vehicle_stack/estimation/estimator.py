@@ -249,7 +249,9 @@ class Estimator:
             return
         filt.anchor_scaled(fix.s_m, fix.eps, np.asarray(fix.cov).reshape(2, 2))
         self.updates["start_fix"] += 1
-        self._last_fix_odo = odo
+        # the first sliding fix after the handover shares no error with this one: its
+        # error state starts at 0 (anchor_scaled), so it must take its whole variance
+        self._last_fix_odo = -math.inf
 
     def _locate(self, odo: float, filt: MapFilter) -> None:
         """Global start: a whole-map match of the inclination window; a position is taken

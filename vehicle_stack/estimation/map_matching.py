@@ -67,7 +67,7 @@ class MatchConfig:
     # from a known start: the window grows from it, fixes of (s, eps) from min_window_m
     # (off by default: on the bundled drives, which start at the map's start, it makes
     # the first kilometres worse; the ``outage`` experiment turns it on)
-    grow: bool = False
+    grow: bool = True
     min_window_m: float = 200.0
     grow_max_m: float = 3000.0  # the growing window's longest (then the sliding fixes)
     grow_every_m: float = 100.0
@@ -75,6 +75,9 @@ class MatchConfig:
     start_step_m: float = 0.25  # delta grid step (the range: 3 prior stds either side)
     # the growing window's profiles lose their waves longer than this (and any offset)
     highpass_m: float = 300.0
+    # a growing window's fix is taken only once it knows eps this much better than its
+    # prior (posterior std / prior std): before, the fix is the prior moved by noise
+    grow_min_gain: float = 0.8
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -111,11 +114,13 @@ class GradeProfileMatcher:
     _last_fix_s: float = field(default=-math.inf, init=False)
     rejected: Counter[str] = field(default_factory=Counter, init=False)
     origin: float | None = field(default=None, init=False)  # odometer at a known start
+    anchored: bool = field(default=False, init=False)  # a growing window's fix was taken
 
     def start_at(self, s_odo: float) -> None:
         """The position at odometer s_odo is known (the start): the window grows from it."""
         if self.config.grow:
             self.origin = s_odo
+            self.anchored = False
 
     @property
     def growing(self) -> bool:
@@ -254,6 +259,12 @@ class GradeProfileMatcher:
         if info > 0.0:
             map_var = c.map_grade_std**2 * c.map_error_corr_m / (c.spacing_m * info)
             cov *= max(1.0, map_var / cov[0, 0])
+        if cov[1, 1] > (c.grow_min_gain * eps_std) ** 2:
+            self.rejected["uninformative"] += 1
+            if not self.anchored and s_buf[-1] - s_buf[0] >= c.window_m:
+                self.origin = None  # nothing learned by now: the sliding fixes take over
+            return None
+        self.anchored = True
         flat = (float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 0]), float(cov[1, 1]))
         return ScaledFix(s_mean, e_mean, flat, math.sqrt(resid_var))
 
