@@ -189,9 +189,7 @@ class Estimator:
         theta = self.meter.theta
         if theta is None or not self._theta_due(t, filt.x[0]):
             return
-        growing = self.matcher is not None and self.matcher.growing
-        if not growing or self.meter.settled(t):  # a growing window takes no transient
-            self._match(theta, v_m)
+        self._match(theta, v_m, self.meter.settled(t))
         if self.config.theta_updates and self.located:
             inn = filt.update_theta(theta, self.meter.delay_s, self._theta_std)
             if inn is not None:
@@ -208,7 +206,7 @@ class Estimator:
             return False
         return True
 
-    def _match(self, theta: float, v_m: float) -> None:
+    def _match(self, theta: float, v_m: float, settled: bool) -> None:
         """Feed the profile matcher; apply its fix as a position update when one is due.
 
         Fixes are gated like any measurement; after ``gate_recovery_fixes`` rejected in a
@@ -217,7 +215,7 @@ class Estimator:
         if self.matcher is None or filt is None:
             return
         odo = self.dead_reckoning.s_m
-        self.matcher.add(odo - v_m * self.meter.delay_s, theta)
+        self.matcher.add(odo - v_m * self.meter.delay_s, theta, settled)
         if self.matcher.due() and not self.located:
             self._locate(odo, filt)
         elif self.matcher.due() and self.matcher.growing:

@@ -29,8 +29,11 @@ than ``highpass_m`` (where an elevation map's error is) and their offset (the
 accelerometer bias); the map's gain is fitted for each candidate. The
 candidates' profile likelihood (residual variance inflated for the residuals'
 correlation) times the priors of eps and delta gives the posterior of (s now, eps): a
-:class:`ScaledFix`. After ``grow_max_m`` the sliding fixes take over. Off by default
-(``grow``): the bundled drives, which start at the map's start, got worse with it.
+:class:`ScaledFix`. A fix is taken only once it is informative: its eps known at
+least ``grow_min_gain`` times better than the prior's std (before that, the posterior is
+the prior moved by the map's error, which made the bundled drives' first kilometres
+worse); if none has been taken by the time the sliding window is full, the sliding fixes
+take over there, as without ``grow``. Otherwise after ``grow_max_m``. On by default.
 Pure numpy: arrays in, a fix out.
 """
 
@@ -65,8 +68,7 @@ class MatchConfig:
     # map that is the road itself, as in the paper's simulation)
     detrend: bool = True
     # from a known start: the window grows from it, fixes of (s, eps) from min_window_m
-    # (off by default: on the bundled drives, which start at the map's start, it makes
-    # the first kilometres worse; the ``outage`` experiment turns it on)
+    # (module docstring: taken only when informative, else the sliding fixes from window_m)
     grow: bool = True
     min_window_m: float = 200.0
     grow_max_m: float = 3000.0  # the growing window's longest (then the sliding fixes)
@@ -111,6 +113,7 @@ class GradeProfileMatcher:
     config: MatchConfig = field(default_factory=MatchConfig)
     _s: deque[float] = field(default_factory=deque, init=False)
     _theta: deque[float] = field(default_factory=deque, init=False)
+    _settled: deque[bool] = field(default_factory=deque, init=False)  # past a transient
     _last_fix_s: float = field(default=-math.inf, init=False)
     rejected: Counter[str] = field(default_factory=Counter, init=False)
     origin: float | None = field(default=None, init=False)  # odometer at a known start
@@ -131,20 +134,30 @@ class GradeProfileMatcher:
             and self._s[-1] - self.origin < self.config.grow_max_m
         )
 
-    def add(self, s_odo: float, theta: float) -> None:
-        """An inclination sample at odometer distance s_odo (lag already removed)."""
+    def add(self, s_odo: float, theta: float, settled: bool = True) -> None:
+        """An inclination sample at odometer distance s_odo (lag already removed);
+        ``settled`` False: in the meter's start-up transient (the growing window leaves it
+        out, the sliding window takes it, as it always has)."""
         if self._s and s_odo <= self._s[-1]:
             return  # standing still or going back: nothing new along the road
         self._s.append(s_odo)
         self._theta.append(theta)
+        self._settled.append(settled)
+        if self.growing and not self.anchored and self._s[-1] - self._s[0] >= self.config.window_m:
+            # no growing fix informative by now: the sliding fixes take over, on the
+            # schedule they have without ``grow``
+            self.origin = None
+            self._last_fix_s = -math.inf
         keep = self.config.grow_max_m if self.growing else self.config.window_m
         while self._s and self._s[0] < s_odo - keep - 10.0:
             self._s.popleft()
             self._theta.popleft()
+            self._settled.popleft()
 
     def reset(self) -> None:
         self._s.clear()
         self._theta.clear()
+        self._settled.clear()
 
     def due(self) -> bool:
         c = self.config
@@ -197,10 +210,13 @@ class GradeProfileMatcher:
         eps0 +- eps_std."""
         c = self.config
         assert self.origin is not None
-        s_buf = np.fromiter(self._s, float)
-        th_buf = np.fromiter(self._theta, float)
-        self._last_fix_s = float(s_buf[-1])
+        settled = np.fromiter(self._settled, bool)
+        s_buf = np.fromiter(self._s, float)[settled]
+        th_buf = np.fromiter(self._theta, float)[settled]
+        self._last_fix_s = float(self._s[-1])
         now = s_odo_now - self.origin
+        if s_buf.size < 2:
+            return None
         first = max(float(s_buf[0]) - self.origin, 0.0)  # the first samples (settled)
         grid = np.arange(first, float(s_buf[-1]) - self.origin + 1e-9, c.spacing_m)
         if grid.size < 8:
@@ -261,8 +277,6 @@ class GradeProfileMatcher:
             cov *= max(1.0, map_var / cov[0, 0])
         if cov[1, 1] > (c.grow_min_gain * eps_std) ** 2:
             self.rejected["uninformative"] += 1
-            if not self.anchored and s_buf[-1] - s_buf[0] >= c.window_m:
-                self.origin = None  # nothing learned by now: the sliding fixes take over
             return None
         self.anchored = True
         flat = (float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 0]), float(cov[1, 1]))

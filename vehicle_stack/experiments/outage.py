@@ -3,7 +3,7 @@
 Per seed the scenario's car runs up to the start s0 and drives a 3 km outage. Its
 sensors (the car's own rates and resolution) are fed, decoded, to the stack's Estimator
 from the moment the GPS is lost, at the known s0 and with nothing else known (the stack's
-defaults, the matcher's window growing from s0: ``matching.grow``); velocity
+defaults, among them the matcher's window growing from s0: ``matching.grow``); velocity
 integration runs beside the map-aided estimate on the same wheel speeds. Per seed and
 length (1, 2, 3 km of the one drive: both estimators are causal): the map-aided RMSE
 over the first 1 km, the final error at 1, 2 and 3 km and the 2-sigma coverage over the
@@ -27,7 +27,6 @@ import numpy.typing as npt
 
 from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.estimation.estimator_config import EstimatorConfig
-from vehicle_stack.estimation.map_matching import MatchConfig
 from vehicle_stack.experiments import output_and_runs
 from vehicle_stack.io.progress import runs_progress
 from vehicle_stack.sim import outage
@@ -39,8 +38,8 @@ Array = npt.NDArray[np.float64]
 NAME = "outage"
 MAX_RATIO = 0.5
 MIN_COVERAGE = 0.9
-# the stack's defaults, with the matcher's window growing from the known start
-CONFIG = EstimatorConfig(matching=MatchConfig(grow=True))
+# the stack's defaults (the matcher's window grows from the known start)
+CONFIG = EstimatorConfig()
 
 
 @dataclasses.dataclass(frozen=True)
