@@ -53,7 +53,7 @@ def test_from_a_known_start_the_window_grows_and_finds_scale_and_position() -> N
     fix gives the position to a metre and eps to 0.25 %, long before a sliding window of
     800 m is full."""
     gm = hilly_map()
-    matcher = GradeProfileMatcher(gm, MatchConfig(grow=True))
+    matcher = GradeProfileMatcher(gm, MatchConfig(map_grade_std=0.0))  # an exact map
     s0, eps = 500.0, -0.01
     matcher.start_at(s0)
     fix, s_fix = None, math.nan
@@ -66,3 +66,24 @@ def test_from_a_known_start_the_window_grows_and_finds_scale_and_position() -> N
     assert abs(fix.s_m - s_fix) < 1.0
     assert abs(fix.eps - eps) < 0.0025
     assert fix.cov[0] > 0.0 and fix.cov[3] > 0.0
+
+
+def test_an_uninformative_growing_window_gives_no_fix_and_hands_over() -> None:
+    """A map stated to be off by 3 % of grade: the growing window never knows eps better
+    than its prior, so it gives no fix; once the sliding window is full the sliding fixes
+    take over, on their own schedule (as without ``grow``)."""
+    gm = hilly_map()
+    matcher = GradeProfileMatcher(gm, MatchConfig(map_grade_std=0.03))
+    s0, eps = 500.0, -0.01
+    matcher.start_at(s0)
+    fixes = []
+    for odo in np.arange(s0, s0 + 900.0, 2.0):
+        s_true = s0 + (odo - s0) / (1.0 + eps)
+        matcher.add(float(odo), math.asin(float(gm.grade_at(s_true))) + 0.02)
+        if matcher.due() and matcher.growing:
+            fixes.append(matcher.match_from_start(float(odo), s0, 0.5, 0.0, 0.01))
+        if odo - s0 == 780.0:
+            assert matcher.growing
+    assert fixes and all(f is None for f in fixes)
+    assert matcher.rejected["uninformative"] == len(fixes)
+    assert not matcher.growing and matcher.due()  # the sliding window's first fix is due

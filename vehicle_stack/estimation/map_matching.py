@@ -79,7 +79,7 @@ class MatchConfig:
     highpass_m: float = 300.0
     # a growing window's fix is taken only once it knows eps this much better than its
     # prior (posterior std / prior std): before, the fix is the prior moved by noise
-    grow_min_gain: float = 0.8
+    grow_min_gain: float = 0.7
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
