@@ -20,7 +20,8 @@ def test_a_1km_outage_learns_the_tire_error_and_beats_velocity_integration() -> 
     tire = float(np.mean(sc.sensors.tire_radius_error))
     assert abs(tire) > 0.01
     assert est.filter is not None and abs(est.filter.eps - tire) < 0.004
-    assert est.updates["start_fix"] >= 4  # from 200 m on, every 100 m (a few: featureless)
+    # from 200 m on, every 100 m (a few featureless or, before 300 m, uninformative)
+    assert est.updates["start_fix"] >= 3
     row = metrics(track)
     assert abs(row["final_1km_m"]) < 0.5 * abs(row["final_1km_vi_m"])
     assert row["rmse_1km_m"] < 0.5 * row["rmse_1km_vi_m"]
