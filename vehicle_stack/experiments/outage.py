@@ -3,7 +3,7 @@
 Per seed the scenario's car runs up to the start s0 and drives a 3 km outage. Its
 sensors (the car's own rates and resolution) are fed, decoded, to the stack's Estimator
 from the moment the GPS is lost, at the known s0 and with nothing else known (the stack's
-defaults, the matcher's window growing from s0: ``matching.grow``); velocity
+defaults, among them the matcher's window growing from s0: ``matching.grow``); velocity
 integration runs beside the map-aided estimate on the same wheel speeds. Per seed and
 length (1, 2, 3 km of the one drive: both estimators are causal): the map-aided RMSE
 over the first 1 km, the final error at 1, 2 and 3 km and the 2-sigma coverage over the
@@ -39,7 +39,8 @@ Array = npt.NDArray[np.float64]
 NAME = "outage"
 MAX_RATIO = 0.5
 MIN_COVERAGE = 0.9
-# the stack's defaults, with the matcher's window growing from the known start
+# the stack's defaults, with the matcher's window growing from the known start (off by
+# default: estimation/map_matching.py)
 CONFIG = EstimatorConfig(matching=MatchConfig(grow=True))
 
 
