@@ -53,7 +53,7 @@ def test_from_a_known_start_the_window_grows_and_finds_scale_and_position() -> N
     fix gives the position to a metre and eps to 0.25 %, long before a sliding window of
     800 m is full."""
     gm = hilly_map()
-    matcher = GradeProfileMatcher(gm, MatchConfig(map_grade_std=0.0))  # an exact map
+    matcher = GradeProfileMatcher(gm, MatchConfig(grow=True, map_grade_std=0.0))  # an exact map
     s0, eps = 500.0, -0.01
     matcher.start_at(s0)
     fix, s_fix = None, math.nan
@@ -73,7 +73,7 @@ def test_an_uninformative_growing_window_gives_no_fix_and_hands_over() -> None:
     than its prior, so it gives no fix; once the sliding window is full the sliding fixes
     take over, on their own schedule (as without ``grow``)."""
     gm = hilly_map()
-    matcher = GradeProfileMatcher(gm, MatchConfig(map_grade_std=0.03))
+    matcher = GradeProfileMatcher(gm, MatchConfig(grow=True, map_grade_std=0.03))
     s0, eps = 500.0, -0.01
     matcher.start_at(s0)
     fixes = []
