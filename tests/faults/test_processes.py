@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import REPLAY_DIR
+from tests.conftest import REPLAY_DIR, default_sigint
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.profile import load_profile
 from vehicle_stack.config import Config
@@ -51,7 +51,12 @@ class Proc:
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         p = cls(
             subprocess.Popen(
-                args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+                args,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+                env=env,
+                preexec_fn=default_sigint,
             )
         )
         assert p.popen.stderr is not None

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import REPLAY_DIR
+from tests.conftest import REPLAY_DIR, default_sigint
 from vehicle_stack.io.progress import Progress, StatusLine, runs_progress, track
 
 
@@ -92,7 +92,9 @@ def test_status_line_reports_counts_and_rate() -> None:
 def test_record_prints_a_status_line_on_stderr(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "vehicle_stack", "record", "--out", str(tmp_path / "r.mcap")]
     cmd += ["--listen", "tcp/127.0.0.1:0", "--status-s", "0.3"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint
+    )
     time.sleep(2.5)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=30)

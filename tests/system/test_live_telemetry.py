@@ -17,7 +17,7 @@ from typing import Any
 import can
 import pytest
 
-from tests.conftest import REPLAY_DIR, make_pipeline
+from tests.conftest import REPLAY_DIR, default_sigint, make_pipeline
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.config import Config, MpcConfig, TelemetryConfig
 from vehicle_stack.io.logs import read_log
@@ -49,7 +49,7 @@ def _live_loop_latency(
     if recorder != "absent":
         cmd = [sys.executable, "-m", "vehicle_stack", "record", "--out", str(out)]
         cmd += ["--connect", endpoint, "--flush-s", "0.2"]
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, preexec_fn=default_sigint)
         assert pub.wait_matched(30.0)
     pipeline = make_pipeline(config, codec, refs)
     pipeline.publish = pub.publish

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import default_sigint
 from tests.processes import STACK, child_env, free_tcp_endpoint, wait_for_line
 from vehicle_stack.io.logs import read_log, write_log
 
@@ -54,6 +55,7 @@ def test_play_drives_run_over_the_zenoh_bus(tmp_path: Path) -> None:
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        preexec_fn=default_sigint,
     )
     try:
         wait_for_line(run.stderr, "running on", "run")

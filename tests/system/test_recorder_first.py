@@ -23,7 +23,7 @@ import can
 import pytest
 from mcap.reader import make_reader
 
-from tests.conftest import REPLAY_DIR, make_pipeline
+from tests.conftest import REPLAY_DIR, default_sigint, make_pipeline
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.config import Config, TelemetryConfig
 from vehicle_stack.io.logs import read_log
@@ -51,7 +51,9 @@ def _recorder_first(
     cmd += ["--connect", endpoint, "--flush-s", "0.2"]
     procs: list[subprocess.Popen[str]] = []
     if recorder_after_s <= 0:
-        procs.append(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True))
+        procs.append(
+            subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, preexec_fn=default_sigint)
+        )
         time.sleep(2.0)  # the recorder is up, retrying its connection to the stack
     config = Config(telemetry=TelemetryConfig(listen=(endpoint,), cache_samples=cache))
     pub = make_publisher(config, "vehicle_stack")
@@ -75,7 +77,18 @@ def _recorder_first(
             if rel >= RUN_S:
                 break
             if not procs and rel >= recorder_after_s:
-                procs.append(subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True))
+                procs.append(
+                    subprocess.Popen(
+                        cmd, stdout=subprocess.PIPE, text=True, preexec_fn=default_sigint
+                    )
+                )
+                # the stack goes on only once the recorder is up (it answers its stats
+                # query): a loaded host can take longer to start it than the run lasts,
+                # and a recorder joining after the stack has ended is another case
+                up = time.monotonic() + 60.0
+                while not pub.query(stats_key(procs[0].pid)) and time.monotonic() < up:
+                    time.sleep(0.1)
+                start = time.perf_counter() - rel
             delay = start + rel - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
@@ -133,8 +146,9 @@ def test_a_recorder_up_before_the_stack_records_every_command(
 def test_a_recorder_started_after_the_stack_gets_the_start_from_the_cache(
     tmp_path: Path, codec: Codec, paper_references: References
 ) -> None:
-    """The stack runs 1.5 s before the recorder is even started (no wait): the advanced
-    publishers' cache and the recorder's history query give it the start."""
+    """The stack runs 1.5 s before the recorder is even started (no wait; the stack goes
+    on once the recorder is up): the advanced publishers' cache and the recorder's history
+    query give it the start."""
     r = _recorder_first(tmp_path, codec, paper_references, 2000, 0.0, recorder_after_s=1.5)
     print(json.dumps({k: v for k, v in r.items() if k != "result"}))
     assert r["recorded_commands"] == r["commands"] >= 20

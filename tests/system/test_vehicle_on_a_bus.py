@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import default_sigint
 from tests.processes import STACK, child_env, free_tcp_endpoint, wait_for_line
 from vehicle_stack.config import load_config
 from vehicle_stack.io.map_files import load_grade_map
@@ -54,6 +55,7 @@ def test_vehicle_and_run_close_the_loop_over_the_zenoh_bus(tmp_path: Path) -> No
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        preexec_fn=default_sigint,
     )
     run = None
     try:
@@ -86,6 +88,7 @@ def test_vehicle_and_run_close_the_loop_over_the_zenoh_bus(tmp_path: Path) -> No
             stderr=subprocess.PIPE,
             text=True,
             env=env,
+            preexec_fn=default_sigint,
         )
         out, err = vehicle.communicate(timeout=400)
         assert vehicle.returncode == 0, err
