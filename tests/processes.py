@@ -4,14 +4,16 @@ run in, a free loopback endpoint, and waiting for the line that says a child is 
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
+from collections.abc import Sequence
 from typing import IO
 
 from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint
 
 STACK = [sys.executable, "-m", "vehicle_stack"]
 
-__all__ = ["STACK", "child_env", "free_tcp_endpoint", "wait_for_line"]
+__all__ = ["STACK", "child_env", "free_tcp_endpoint", "start_child", "wait_for_line"]
 
 
 def child_env(**extra: str) -> dict[str, str]:
@@ -27,3 +29,18 @@ def wait_for_line(stream: IO[str] | None, text: str, what: str) -> str:
         line = stream.readline()
         assert line, f"{what} ended before it said {text!r}"
     return line
+
+
+def start_child(cmd: Sequence[str], env: dict[str, str] | None = None) -> subprocess.Popen[str]:
+    """``cmd`` as a child with text pipes, in ``child_env()`` unless given, that takes
+    Ctrl-C (SIGINT at its default: ``tests.conftest.default_sigint``)."""
+    from tests.conftest import default_sigint
+
+    return subprocess.Popen(
+        list(cmd),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=child_env() if env is None else env,
+        preexec_fn=default_sigint,
+    )

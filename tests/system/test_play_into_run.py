@@ -11,8 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import default_sigint
-from tests.processes import STACK, child_env, free_tcp_endpoint, wait_for_line
+from tests.processes import STACK, child_env, free_tcp_endpoint, start_child, wait_for_line
 from vehicle_stack.io.logs import read_log, write_log
 
 REPLAY = Path(__file__).resolve().parents[2] / "replay"
@@ -30,7 +29,7 @@ def test_play_drives_run_over_the_zenoh_bus(tmp_path: Path) -> None:
     config.write_text("[telemetry]\nenabled = false\n")
     ep, channel = free_tcp_endpoint(), "t-play-run"
     env = child_env()
-    run = subprocess.Popen(
+    run = start_child(
         [
             *STACK,
             "run",
@@ -51,11 +50,7 @@ def test_play_drives_run_over_the_zenoh_bus(tmp_path: Path) -> None:
             f"listen={ep}",
             "wait_s=0",
         ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-        preexec_fn=default_sigint,
+        env,
     )
     try:
         wait_for_line(run.stderr, "running on", "run")

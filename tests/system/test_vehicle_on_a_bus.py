@@ -9,14 +9,12 @@ from __future__ import annotations
 import json
 import math
 import signal
-import subprocess
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import default_sigint
-from tests.processes import STACK, child_env, free_tcp_endpoint, wait_for_line
+from tests.processes import STACK, child_env, free_tcp_endpoint, start_child, wait_for_line
 from vehicle_stack.config import load_config
 from vehicle_stack.io.map_files import load_grade_map
 from vehicle_stack.io.route_files import load_plan, load_route
@@ -30,7 +28,7 @@ def test_vehicle_and_run_close_the_loop_over_the_zenoh_bus(tmp_path: Path) -> No
     ep, channel = free_tcp_endpoint(), "t-closed-loop"
     stem = tmp_path / "veh"
     env = child_env()
-    vehicle = subprocess.Popen(
+    vehicle = start_child(
         [
             *STACK,
             "vehicle",
@@ -51,18 +49,14 @@ def test_vehicle_and_run_close_the_loop_over_the_zenoh_bus(tmp_path: Path) -> No
             "wait_s=0",
             "--json",
         ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-        preexec_fn=default_sigint,
+        env,
     )
     run = None
     try:
         wait_for_line(vehicle.stderr, "standing at", "vehicle")
         config = Path(f"{stem}.toml")
         config.write_text(config.read_text() + "\n[telemetry]\nenabled = false\n")
-        run = subprocess.Popen(
+        run = start_child(
             [
                 *STACK,
                 "run",
@@ -84,11 +78,7 @@ def test_vehicle_and_run_close_the_loop_over_the_zenoh_bus(tmp_path: Path) -> No
                 f"connect={ep}",
                 "--json",
             ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=env,
-            preexec_fn=default_sigint,
+            env,
         )
         out, err = vehicle.communicate(timeout=400)
         assert vehicle.returncode == 0, err
