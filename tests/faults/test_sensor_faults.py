@@ -189,7 +189,7 @@ def test_clock_step_keeps_the_commands_coming() -> None:
 
     assert pl.rejected["timestamp_backwards"] == CLOCK_STEP_FRAMES
     # commands are stamped on the stepped clock from then on: count them per control tick
-    stamps = np.array([c.t for c in pl.commands])
+    stamps = np.array([c.t for c in pl.control.commands])
     assert np.max(np.diff(stamps)) <= 2 * TS + 0.01
 
 

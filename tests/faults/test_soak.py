@@ -80,7 +80,10 @@ def soak(log: Path, route: Route, grade_map: GradeMap, n_max: int) -> Soak:
             n += 1
             if not base and pipeline.clock >= 60.0:
                 gc.collect()
-                base, ticks_at_minute = tracemalloc.get_traced_memory()[0], len(pipeline.commands)
+                base, ticks_at_minute = (
+                    tracemalloc.get_traced_memory()[0],
+                    len(pipeline.control.commands),
+                )
         gc.collect()
         end = tracemalloc.get_traced_memory()[0]
     finally:
@@ -93,10 +96,10 @@ def soak(log: Path, route: Route, grade_map: GradeMap, n_max: int) -> Soak:
         frames=n,
         duration_s=float(clock[-1]),
         growth_bytes=end - base,
-        ticks_after_first_minute=len(pipeline.commands) - ticks_at_minute,
+        ticks_after_first_minute=len(pipeline.control.commands) - ticks_at_minute,
         p99_first_us=float(np.percentile(first, 99)),
         p99_last_us=float(np.percentile(last, 99)),
-        commands=len(pipeline.commands),
+        commands=len(pipeline.control.commands),
     )
 
 
@@ -240,7 +243,8 @@ def test_live_10_min_at_full_bus_load() -> None:
         f"live {minutes} min at {sent / (60 * minutes):.0f} frames/s: latency p99 first "
         f"{p99_first * 1e3:.2f} ms, last {p99_last * 1e3:.2f} ms; "
         f"RSS growth {growth / 1e6:.1f} MB; rejected {dict(pipeline.rejected)}; "
-        f"commands {len(pipeline.commands)}; p99 per minute (ms) {[round(x * 1e3, 1) for x in p99]}"
+        f"commands {len(pipeline.control.commands)}; "
+        f"p99 per minute (ms) {[round(x * 1e3, 1) for x in p99]}"
     )
     # wall-clock latency on a machine shared by other jobs: measured p99 1-7 ms in the first
     # minute and 1-34 ms in the last over two runs, so 10x; a loop falling behind would

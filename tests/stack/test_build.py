@@ -43,7 +43,7 @@ def test_replay_inputs_are_stack_inputs_and_build_the_stack() -> None:
     status = inputs.codec.messages["VS_STATUS"].frame_id
     for f in _frames(5.0):
         assert all(m.arbitration_id == status for m in estimation_only.process(f))
-    assert estimation_only.n_commands == 0 and estimation_only.status_frames > 0
+    assert estimation_only.control.n_commands == 0 and estimation_only.status_frames > 0
 
 
 def test_load_inputs_reads_the_profile_first() -> None:
@@ -79,9 +79,9 @@ def test_the_position_source_is_only_the_controllers() -> None:
     frames = _frames(20.0)
     outs = [[p.process(f) for f in frames] for p in (plain, hooked, shifted)]
     assert _sent(outs[0]) == _sent(outs[1])
-    assert len(calls) == hooked.n_commands > 50
+    assert len(calls) == hooked.control.n_commands > 50
     assert all(est is hooked.estimator for est, _ in calls)
-    assert [t for _, t in calls] == [c.t for c in hooked.commands]
+    assert [t for _, t in calls] == [c.t for c in hooked.control.commands]
     # 60 m ahead: the controller's position (the reference's s_m) is; the estimate topic
     # (the estimator's, at its own rate) and the health's are not
     refs = [m["s_m"] for topic, m in published if topic == "reference"]

@@ -98,8 +98,8 @@ def test_live_loop_on_a_virtual_bus_commands_and_stops_safely() -> None:
     assert len(cmds) >= 10
     assert CommandMode.TRACKING in modes
     assert modes[-1] == CommandMode.SAFE_COAST  # the stop command
-    assert result["s"].sent == len(pipeline.commands) + pipeline.status_frames
-    assert any(c.mode == CommandMode.SAFE_COAST for c in pipeline.commands[:-1])
+    assert result["s"].sent == len(pipeline.control.commands) + pipeline.status_frames
+    assert any(c.mode == CommandMode.SAFE_COAST for c in pipeline.control.commands[:-1])
 
 
 def test_open_bus_names_the_bus_when_it_cannot() -> None:
@@ -228,7 +228,7 @@ def test_health_has_rates_latency_solver_and_bus() -> None:
     # period the two counts agree only on a quiet machine (a command computed with the
     # health message has its compute time in the next period)
     assert last["compute_latency"]["n"] > 0
-    assert 0 < pipeline.health_windows.compute_latency.total <= len(pipeline.solve_ns)
+    assert 0 < pipeline.health_windows.compute_latency.total <= len(pipeline.control.solve_ns)
     assert last["bus"]["state"] == "ok" and last["bus"]["sent"] > 0
     assert last["estimate"]["sigma_s_m"] is not None
 

@@ -41,13 +41,14 @@ def test_a_bounded_history_keeps_memory_flat_and_the_metrics_equal() -> None:
         sent = [full.process(frame), bounded.process(frame)]
         a, b = ([(m.timestamp, m.arbitration_id, bytes(m.data)) for m in out] for out in sent)
         assert a == b
-    assert len(bounded.commands) == len(bounded.solve_ns) == 50
+    assert len(bounded.control.commands) == len(bounded.control.solve_ns) == 50
     assert len(bounded.ekf_errors.errors) == 50
-    assert bounded.n_commands == full.n_commands == len(full.commands) > 250
+    assert bounded.control.n_commands == full.control.n_commands == len(full.control.commands) > 250
     assert bounded.ekf_errors.summary() == full.ekf_errors.summary()
     assert bounded.dr_errors.summary() == full.dr_errors.summary()
     key = [
-        [(c.t, c.force_n, c.mode, c.v_mps) for c in cs] for cs in (bounded.commands, full.commands)
+        [(c.t, c.force_n, c.mode, c.v_mps) for c in cs]
+        for cs in (bounded.control.commands, full.control.commands)
     ]
     assert key[0] == key[1][-50:]  # the last ones (solve_us is wall time: not compared)
 
@@ -169,7 +170,7 @@ def test_commands_at_the_control_period_once_the_first_wheel_speed_arrived(
     assert np.all(cmds >= ticks - 1e-6) and np.all(cmds < ticks + 0.01)  # a frame is 10 ms
     last = frames[-1].timestamp - T_BASE
     assert cmds.size == int((last - first_wheel) / ts) + 1 == 23
-    assert pipeline.n_commands == cmds.size and not pipeline.rejected
+    assert pipeline.control.n_commands == cmds.size and not pipeline.rejected
 
 
 def test_status_once_a_second_from_the_first_frame(
@@ -192,7 +193,7 @@ def test_no_command_without_a_route_or_a_command_message(
     ):
         frames = synthetic(codec, 3.0)
         sent = sent_by_id(pipeline, frames)
-        assert sent[0x200] == [] and pipeline.n_commands == 0
+        assert sent[0x200] == [] and pipeline.control.n_commands == 0
         assert sent[0x300] == pytest.approx([0.0, 1.0, 2.0], abs=1e-6)
         assert pipeline.used == pipeline.frames == len(frames)
         assert pipeline.estimator.dead_reckoning.position_at(2.99) == pytest.approx(
@@ -304,7 +305,7 @@ def test_the_estimate_comes_at_its_rate_from_the_first_wheel_speed_without_contr
         assert est.size == int((6.0 - 0.01 - first_wheel) * rate_hz) + 1
         assert np.all(est >= ticks - 1e-6) and np.all(est < ticks + 0.01)
         assert published["health"] == pytest.approx([0.0, 1.0, 2.0, 3.0, 4.0, 5.0], abs=1e-6)
-        assert "command" not in published and pipeline.n_commands == 0
+        assert "command" not in published and pipeline.control.n_commands == 0
         assert pipeline.status_frames == (6 if pipeline.codec.profile.status else 0)
 
 
@@ -324,4 +325,4 @@ def test_with_control_the_estimate_keeps_its_own_rate(
     est = np.array(published["estimate"])
     assert est.size == 40 and len(set(est.round(6))) == est.size
     assert np.diff(est) == pytest.approx(0.1, abs=0.011)
-    assert len(published["command"]) == len(published["reference"]) == loud.n_commands == 20
+    assert len(published["command"]) == len(published["reference"]) == loud.control.n_commands == 20

@@ -89,7 +89,7 @@ def _live_loop_latency(
     lat = pipeline.health_windows.loop_latency.take()
     return {
         **lat,
-        "commands": len(pipeline.commands),
+        "commands": len(pipeline.control.commands),
         "submitted": pub.submitted,
         "published": pub.count,
         "dropped": pub.dropped,

@@ -120,7 +120,7 @@ def _recorder_first(
         meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
     return {
         "command_frames": sum(m.arbitration_id == cmd_id for m in sent),
-        "commands": pipeline.n_commands,
+        "commands": pipeline.control.n_commands,
         "recorded_commands": len(recorded),
         "published": published,
         "waited_s": waited,

@@ -20,6 +20,7 @@ from vehicle_stack.config import TelemetryConfig
 from vehicle_stack.messages import Acceleration, WheelSpeeds
 from vehicle_stack.telemetry.publisher import TelemetryPublisher
 from vehicle_stack.telemetry.recorder import Recorder, read_mcap, read_mcap_tolerant
+from vehicle_stack.telemetry.schemas import TOPICS, topic_of
 from vehicle_stack.telemetry.session import RecordedRun
 from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint, zenoh_config
 
@@ -182,3 +183,46 @@ def test_recorder_rotates_files_by_size(tmp_path: Path) -> None:
         assert summary.statistics.message_count == len(msgs)
         times += [m.log_time for m in msgs]
     assert times == [round(i / 3000.0 * 1e9) for i in range(3000)]
+
+
+def _publish_on_every_topic(pub: TelemetryPublisher, n: int, rate_hz: float) -> None:
+    """Message i (wheel speeds with i in ``fl``) on each of the stack's topics, at rate_hz."""
+    start = time.perf_counter()
+    for i in range(n):
+        delay = start + i / rate_hz - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        for topic in TOPICS:
+            pub.publish(topic, WheelSpeeds(i / rate_hz, float(i), 0.0, 0.0, 0.0))
+
+
+def test_a_recorder_joining_a_running_stack_records_every_topic_from_its_first_message(
+    tmp_path: Path,
+) -> None:
+    """The stack publishes on its topics for a while, then a recorder joins: every topic's
+    first messages come from the publishers' cache, none lost, none twice (Zenoh's advanced
+    subscriber alone dropped some topics' history when their live messages came first:
+    recorder.py). Three joins, for a race that showed in about one in three."""
+    endpoint = free_tcp_endpoint()
+    for join in range(3):
+        pub = TelemetryPublisher("test", listen=[endpoint], lossless=True)
+        out = tmp_path / f"join{join}.mcap"
+        try:
+            _publish_on_every_topic(pub, 100, 100.0)  # 1 s before the recorder exists
+            rec = Recorder(out, connect=[endpoint])
+            writer = threading.Thread(target=rec.run)
+            writer.start()
+            _publish_on_every_topic(pub, 100, 100.0)  # 1 s more with it: i from 0 again
+            pub.drain()
+            deadline = time.monotonic() + WAIT_S
+            while rec.stats()["written"] < 200 * len(TOPICS) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            rec.stop()
+            writer.join()
+        finally:
+            pub.close(drain=False)
+        by_topic: dict[str, list[float]] = {}
+        for m in read_mcap(out):
+            by_topic.setdefault(topic_of(m.topic), []).append(m.json()["fl"])
+        expected = sorted(float(i % 100) for i in range(200))
+        assert {t: sorted(v) for t, v in by_topic.items()} == dict.fromkeys(TOPICS, expected)

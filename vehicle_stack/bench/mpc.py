@@ -25,28 +25,37 @@ from scipy.optimize import minimize
 
 from vehicle_stack.bench import benchlib
 from vehicle_stack.config import Config
-from vehicle_stack.control.mpc import KN, OSQP_SETTINGS, QpData, TrackingMpc
+from vehicle_stack.control.mpc import KN, OSQP_SETTINGS, MpcResult, QpData, TrackingMpc
 from vehicle_stack.io.logs import read_log
 
 Step = tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
+class RecordingMpc(TrackingMpc):
+    """The stack's MPC, keeping a copy of every step's arguments."""
+
+    def __init__(self, config: Config) -> None:
+        mpc = config.mpc
+        super().__init__(
+            config.vehicle, mpc.horizon, mpc.ts_s, mpc.gamma, mpc.terminal_weight, mpc.slack_weight
+        )
+        self.steps: list[Step] = []
+
+    def solve(
+        self, v0: float, v_ref: np.ndarray, grade: np.ndarray, v_min: np.ndarray, v_max: np.ndarray
+    ) -> MpcResult:
+        self.steps.append((v0, v_ref.copy(), grade.copy(), v_min.copy(), v_max.copy()))
+        return super().solve(v0, v_ref, grade, v_min, v_max)
+
+
 def capture(log: Path, horizon: int, max_frames: int | None) -> list[Step]:
     """The arguments of every MPC solve of a replay of ``log`` (its first frames)."""
-    pipeline = benchlib.stack_pipeline(
-        log, Config(mpc=dataclasses.replace(Config().mpc, horizon=horizon))
-    )
-    steps: list[Step] = []
-    solve = pipeline.mpc.solve
-
-    def recording(*args: Any) -> Any:
-        steps.append(tuple(np.copy(a) if isinstance(a, np.ndarray) else a for a in args))  # type: ignore[arg-type]
-        return solve(*args)
-
-    pipeline.mpc.solve = recording  # type: ignore[method-assign, assignment]
+    config = Config(mpc=dataclasses.replace(Config().mpc, horizon=horizon))
+    pipeline = benchlib.stack_pipeline(log, config)
+    pipeline.control.mpc = recording = RecordingMpc(config)
     for frame in itertools.islice(read_log(log), max_frames):
         pipeline.process(frame)
-    return steps
+    return recording.steps
 
 
 def fresh_osqp(mpc: TrackingMpc, qp: QpData) -> float:

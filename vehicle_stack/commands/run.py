@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     def counts() -> dict[str, Any]:
         return {
             "frames": pipeline.frames,
-            "commands": pipeline.n_commands,
+            "commands": pipeline.control.n_commands,
             "sent": monitor.sent,
             "dropped": publisher.dropped if publisher is not None else 0,
             "bus": monitor.state,
@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         "frames": pipeline.frames,
         "frames_used": pipeline.used,
         "frames_rejected": dict(sorted(pipeline.rejected.items())),
-        "commands": pipeline.n_commands,
+        "commands": pipeline.control.n_commands,
         "telemetry_dropped": publisher.dropped if publisher is not None else 0,
         "bus": stats.snapshot(time.monotonic()),
         "ekf": pipeline.ekf_errors.summary(),

@@ -30,6 +30,7 @@ from vehicle_stack.estimation.odometry_filter import OdometryFilter
 from vehicle_stack.estimation.preprocessing import InclinationMeter
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import Estimate, EstimatorMode
+from vehicle_stack.model.vehicle import G
 
 
 @dataclass
@@ -334,6 +335,19 @@ class Estimator:
             state.p_vv,
             self.mode(t),
         )
+
+    def inclination_residual(self, t: float) -> float | None:
+        """a_sensor - dv/dt against the map's g p(s) at the estimate (m/s^2), for the input
+        monitor's bias check; theta_m lags the road by the meter's delay (paper Eq. 3).
+        None without a theta_m yet, a map, or off the map."""
+        theta, gm = self.meter.theta, self.grade_map
+        if theta is None or gm is None:
+            return None
+        e = self.estimate(t)
+        s = e.s_m - e.v_mps * self.meter.delay_s
+        if not gm.contains(s):
+            return None
+        return G * (math.sin(theta) - float(gm.grade_at(s)))
 
     def _position_var(self, p_ss: float) -> float:
         """Before a global start has located the vehicle, anywhere on the map."""

@@ -381,9 +381,9 @@ def summarize(run: ClosedLoopRun, config: Config, s_from: float = -math.inf) -> 
         "modes": dict(sorted(modes.items())),
         "commands": len(run.commands),
         "commands_rejected": dict(run.rejected_commands),
-        "solver_failures": pl.solver_failures,
-        "solve_us_p50": float(np.percentile(np.asarray(pl.solve_ns) / 1e3, 50))
-        if pl.solve_ns
+        "solver_failures": pl.control.solver_failures,
+        "solve_us_p50": float(np.percentile(np.asarray(pl.control.solve_ns) / 1e3, 50))
+        if pl.control.solve_ns
         else 0.0,
         "trip_time_s": float(run.t[-1]),
         "final_s_m": float(run.s[-1]),

@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Callable
 
 import can
@@ -23,8 +23,6 @@ import can
 from vehicle_stack.can.codec import Codec, Rejected, RxMessage
 from vehicle_stack.can.rx_checks import RxChecks
 from vehicle_stack.config import Config
-from vehicle_stack.control.mpc import TrackingMpc
-from vehicle_stack.control.safety import SafetyGate
 from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.estimation.monitor import InputMonitor
 from vehicle_stack.maps.grade_map import GradeMap
@@ -32,23 +30,16 @@ from vehicle_stack.messages import (
     Acceleration,
     CommandMode,
     Estimate,
-    ForceCommand,
     GnssFix,
     ReferencePosition,
     StackState,
     WheelSpeeds,
 )
-from vehicle_stack.model.vehicle import G
 from vehicle_stack.planning.reference import References
 from vehicle_stack.stack.clock import FrameClock, Step, Ticker, Verdict
+from vehicle_stack.stack.controller import Controller
 from vehicle_stack.stack.evaluation import PositionErrors, Reference, add_reference
-from vehicle_stack.telemetry.health import (
-    MEASUREMENT_TOPICS,
-    HealthWindows,
-    command_message,
-    estimate_message,
-    reference_message,
-)
+from vehicle_stack.telemetry.health import MEASUREMENT_TOPICS, HealthWindows, estimate_message
 
 # the position the controller is given at t: the estimator's (``Estimator.estimate``), or
 # an experiment's stand-in for it (the closed loop's truth, dead reckoning, an offset)
@@ -84,15 +75,11 @@ class Pipeline:
         self.grade_map = grade_map
         self.reference = reference
         self.estimator = self._new_estimator(config.estimator.s0_m)
-        mpc = config.mpc
-        self.mpc = TrackingMpc(
-            config.vehicle, mpc.horizon, mpc.ts_s, mpc.gamma, mpc.terminal_weight, mpc.slack_weight
-        )
-        self.safety = SafetyGate(config.vehicle, config.safety, mpc.ts_s)
+        self.control = Controller(config, codec, references, history)
         self.monitor = InputMonitor(config.monitor)
         self.frame_clock = FrameClock()
         self.health_windows = HealthWindows(bus_health)
-        self.control_ticks = Ticker(mpc.ts_s)
+        self.control_ticks = Ticker(config.mpc.ts_s)
         self.estimate_ticks = Ticker(1.0 / config.estimate_rate_hz)
         self.status_ticks = Ticker(config.status_period_s)
         self.last_wheel_t = -math.inf
@@ -101,16 +88,9 @@ class Pipeline:
         self.rejected: Counter[str] = Counter()
         # frames of the profile's messages rejected after the id lookup, by message name
         self.rejected_by_message: Counter[str] = Counter()
-        self.commands: deque[ForceCommand] | list[ForceCommand] = (
-            deque(maxlen=history) if history else []
-        )
-        self.n_commands = 0  # all of them, also those no longer kept
         self.status_frames = 0
-        self.solve_ns: deque[int] | list[int] = deque(maxlen=history) if history else []
-        self.solver_failures = 0
         self.dr_errors = PositionErrors(history)
         self.ekf_errors = PositionErrors(history)
-        self._cmd = codec.profile.command
         self._status = codec.profile.status
 
     def _new_estimator(self, s0_m: float) -> Estimator:
@@ -132,9 +112,9 @@ class Pipeline:
     def process(self, frame: can.Message) -> list[can.Message]:
         """Handle one received frame; returns the frames to send (commands, status)."""
         start = time.perf_counter_ns()
-        n_commands = self.n_commands
+        n_commands = self.control.n_commands
         out = self._process(frame)
-        if self.n_commands != n_commands:
+        if self.control.n_commands != n_commands:
             self.health_windows.compute_latency.add((time.perf_counter_ns() - start) / 1e3)
         return out
 
@@ -174,7 +154,7 @@ class Pipeline:
             if publish is not None and topic is not None:
                 publish(topic, m)
             if isinstance(m, WheelSpeeds):
-                traction = self.safety.u_prev >= 0.0
+                traction = self.control.safety.u_prev >= 0.0
                 v_m = self.monitor.wheels(m.t, m.fl, m.fr, m.rl, m.rr, traction)
                 self.estimator.on_wheel_speed(m.t, v_m)
                 self.last_wheel_t = max(self.last_wheel_t, m.t)
@@ -200,17 +180,13 @@ class Pipeline:
                 add_reference(self.estimator, m, self.dr_errors, self.ekf_errors)
 
     def _inclination_residual(self, t: float) -> None:
-        """a_sensor - dv/dt against the map's g p(s) at the estimate, for the monitor's
-        bias check (paper Eq. 3: theta_m lags the road by the meter's delay)."""
+        """The monitor's bias check (``Estimator.inclination_residual``); its window starts
+        again when the inclination filters restart (no theta_m) or there is no map."""
         est = self.estimator
-        theta, gm = est.meter.theta, est.grade_map
-        if theta is None or gm is None:
+        if est.meter.theta is None or est.grade_map is None:
             self.monitor.residuals_reset()
-            return
-        e = est.estimate(t)
-        s = e.s_m - e.v_mps * est.meter.delay_s
-        if gm.contains(s):
-            self.monitor.inclination_residual(t, G * (math.sin(theta) - float(gm.grade_at(s))))
+        elif (residual := est.inclination_residual(t)) is not None:
+            self.monitor.inclination_residual(t, residual)
 
     def poll(self, timestamp: float) -> list[can.Message]:
         """Run the control ticks due at ``timestamp`` when no frame arrives (live mode)."""
@@ -222,9 +198,11 @@ class Pipeline:
         out: list[can.Message] = []
         started = self.last_wheel_t > -math.inf  # the estimator has its first wheel speed
         # Control runs only where it can: with a route and the profile's command message.
-        control = self.references is not None and self._cmd is not None
-        if started and control and self.control_ticks.due(t):
-            out.append(self._control(t))
+        if started and self.control.runs and self.control_ticks.due(t):
+            est = self._position(self.estimator, t)
+            log_time = self.frame_clock.log_time(t)
+            out.append(self.control.step(t, est, t - self.last_wheel_t, log_time, self.publish))
+            self.health_windows.solve.add(self.control.commands[-1].solve_us)
         # the estimate, with or without control
         if started and self.publish is not None and self.estimate_ticks.due(t):
             self.publish("estimate", estimate_message(self.estimator.estimate(t), self.estimator))
@@ -235,56 +213,18 @@ class Pipeline:
                 self.publish("health", self.health(t))
         return out
 
-    def _control(self, t: float) -> can.Message:
-        assert self.references is not None and self._cmd is not None
-        cfg = self.config.mpc
-        est = self._position(self.estimator, t)
-        s, v = est.s_m, est.v_mps
-        preview = self.references.preview(s, v, cfg.horizon, cfg.ts_s, cfg.min_preview_speed_mps)
-        start = time.perf_counter_ns()
-        result = self.mpc.solve(v, preview.v_ref, preview.grade, preview.v_min, preview.v_max)
-        self.solve_ns.append(time.perf_counter_ns() - start)
-        self.health_windows.solve.add(self.solve_ns[-1] / 1e3)
-        if not result.solved:
-            self.solver_failures += 1
-        age = t - self.last_wheel_t
-        u, mode = self.safety.apply(t, cfg.ts_s, result.u_n if result.solved else None, age)
-        v_ref = float(self.references.v_ref_at(s))
-        cmd = ForceCommand(t, u, mode, v, v_ref, result.u_n, self.solve_ns[-1] / 1e3, result.status)
-        self.commands.append(cmd)
-        self.n_commands += 1
-        if self.publish is not None:  # stage messages (to JSON off the control thread)
-            self.publish("reference", reference_message(est.t, s, v_ref, preview))
-            self.publish("command", command_message(cmd, self.config.vehicle))
-        return self._command_frame(t, u, mode, v_ref)
-
-    def _command_frame(self, t: float, u: float, mode: CommandMode, v_ref: float) -> can.Message:
-        assert self._cmd is not None
-        values = {self._cmd.force: u, self._cmd.mode: int(mode)}
-        if self._cmd.v_ref is not None:
-            values[self._cmd.v_ref] = v_ref
-        counter = self.n_commands - 1  # the rolling counter of the command frames
-        return self.codec.frame(self._cmd.message, values, counter, self.frame_clock.log_time(t))
-
     def safe_stop(self, timestamp: float) -> list[can.Message]:
-        """The last command before the stack stops: no traction, braking kept (SAFE_COAST)."""
-        if self._cmd is None or self.frame_clock.t0_us is None or not self.commands:
+        """The last command before the stack stops (``Controller.stop``)."""
+        if self.frame_clock.t0_us is None:
             return []
         t = max(self.frame_clock.seconds(timestamp), self.clock)
-        u = min(self.safety.u_prev, 0.0)
-        self.safety.u_prev = u
-        last = self.commands[-1]
-        cmd = ForceCommand(t, u, CommandMode.SAFE_COAST, last.v_mps, last.v_ref_mps, u, 0.0, "stop")
-        self.commands.append(cmd)
-        self.n_commands += 1
-        if self.publish is not None:  # the recording ends with the stop too
-            self.publish("command", command_message(cmd, self.config.vehicle))
-        return [self._command_frame(t, u, CommandMode.SAFE_COAST, last.v_ref_mps)]
+        return self.control.stop(t, self.frame_clock.log_time(t), self.publish)
 
     def stack_state(self) -> StackState:
         if self.frame_clock.t0_us is None:
             return StackState.INIT
-        fallback = bool(self.commands) and self.commands[-1].mode != CommandMode.TRACKING
+        commands = self.control.commands
+        fallback = bool(commands) and commands[-1].mode != CommandMode.TRACKING
         if fallback or self.monitor.active(self.clock):
             return StackState.DEGRADED
         return StackState.RUNNING
@@ -308,12 +248,12 @@ class Pipeline:
             t,
             self.stack_state(),
             self.estimator.estimate(t),
-            self.commands[-1] if self.commands else None,
+            self.control.commands[-1] if self.control.commands else None,
             frames=self.frames,
             used=self.used,
             rejected=self.rejected,
             counter_gaps=self.rx.counter_gaps,
-            solver_failures=self.solver_failures,
+            solver_failures=self.control.solver_failures,
             gaps=self.frame_clock.gaps,
             faults=self.monitor.active(t),
             fault_events=self.monitor.events,

@@ -226,7 +226,7 @@ def run_replay(
     cmd_id = (
         codec.messages[codec.profile.command.message].frame_id if codec.profile.command else None
     )
-    commands = pipeline.commands
+    commands = pipeline.control.commands
     ts = config.mpc.ts_s
     energy = traction_energy_kwh([c.force_n for c in commands], [c.v_mps for c in commands], ts)
     modes = Counter(c.mode.name for c in commands)
@@ -247,9 +247,9 @@ def run_replay(
         "estimation": estimation_counts(pipeline.estimator),
         "control": {
             "commands": len(commands),
-            "solve_us_p50": _percentile_us(pipeline.solve_ns, 50),
-            "solve_us_p99": _percentile_us(pipeline.solve_ns, 99),
-            "solver_failures": pipeline.solver_failures,
+            "solve_us_p50": _percentile_us(pipeline.control.solve_ns, 50),
+            "solve_us_p99": _percentile_us(pipeline.control.solve_ns, 99),
+            "solver_failures": pipeline.control.solver_failures,
             "energy_kwh": energy,
             "modes": dict(sorted(modes.items())),
         },

@@ -79,13 +79,13 @@ def ran_block(pipeline: Pipeline, first: list[str]) -> dict[str, Any]:
     wheel = pipeline.codec.profile.wheel_speeds.message
     estimation = pipeline.health_windows.used_by_message[wheel] > 0
     map_aided = estimation and pipeline.estimator.map_aided
-    control = pipeline.n_commands > 0
+    control = pipeline.control.n_commands > 0
     parts = []
     if estimation:
         how = pipeline.config.estimator.kind if map_aided else "dead reckoning"
         parts.append(f"estimation ({how})")
     if control:
-        parts.append(f"control ({pipeline.n_commands:,} commands)")
+        parts.append(f"control ({pipeline.control.n_commands:,} commands)")
     summary = "ran: " + (" and ".join(parts) if parts else "nothing")
     if not (estimation and control):
         missing = [n for n, ok in (("estimation", estimation), ("control", control)) if not ok]

@@ -18,6 +18,16 @@ counted in ``missed`` and listed in ``gaps`` of the exit JSON, and written in ea
 MCAP metadata ``vehicle_stack.recorder`` (``missed``, ``gaps`` as JSON). Samples that left
 the publisher's cache before the recorder joined are not reported by Zenoh.
 
+The advanced subscriber of eclipse-zenoh 1.10 drops a publisher's cached history when that
+publisher's live samples reach it first (its history arrives older than what it has
+delivered): a recorder joining a running stack lost the start of some topics, silently
+(seen here in about 1 join in 3 with 12 topics on a loaded machine). So the recorder
+checks each source's first sequence number: when it is not 0, a thread of its own asks
+that publisher's cache for the samples before it (the query zenoh-ext's own recovery
+sends: ``KEY/@adv/*/<zid>/<eid>/**?_sn=..N``) and writes what comes back
+(``recovered`` in the exit JSON). They follow the live ones in the file; their log_time
+puts them in place for a reader in log-time order (Foxglove, ``iter_messages``).
+
 A queryable ``vehicle_stack/recorder/<pid>`` answers with the counts so far (a replay
 waits on it before stopping the recorder, so that nothing in flight is cut off).
 """
@@ -54,6 +64,7 @@ STATS_ROOT = "vehicle_stack/recorder"
 GENERIC_SCHEMA: dict[str, Any] = {"type": "object"}
 METADATA_NAME = "vehicle_stack.recorder"
 MAX_GAPS = 100  # gaps listed (all are counted)
+HISTORY_TIMEOUT_S = 10.0  # a publisher's cache answering the recorder's own history query
 
 
 def stats_key(pid: int) -> str:
@@ -74,6 +85,7 @@ class Recorder:
         rotate_s: float | None = None,
     ) -> None:
         self.out = out
+        self.key = key
         self.files: list[Path] = []
         self.rotate_bytes = rotate_mb * 1e6 if rotate_mb else None
         self.rotate_s = rotate_s or None
@@ -88,6 +100,11 @@ class Recorder:
         self._file_gaps: list[dict[str, Any]] = []  # of the file being written
         self._file_missed = 0
         self._queue: queue.Queue[tuple[str, bytes, int]] = queue.Queue(maxsize=queue_size)
+        self.recovered = 0  # samples fetched from a publisher's cache by the recorder itself
+        self._first_sn: dict[tuple[str, int], int] = {}  # source (zid, eid) -> first sn
+        self._early_sn: dict[tuple[str, int], set[int]] = {}  # written, below the first
+        self._sources_lock = threading.Lock()
+        self._history_wanted: queue.Queue[tuple[str, int, int]] = queue.Queue()
         self._stop = threading.Event()
         self._channels: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
@@ -104,6 +121,8 @@ class Recorder:
         )
         self._misses = self._sub.sample_miss_listener(self._on_miss)
         self._stats = self._session.declare_queryable(stats_key(os.getpid()), self._on_query)
+        self._history = threading.Thread(target=self._fetch_history, name="history", daemon=True)
+        self._history.start()
 
     def _open(self, path: Path) -> None:
         self.files.append(path)
@@ -128,11 +147,56 @@ class Recorder:
 
     # -- Zenoh threads: enqueue only ----------------------------------------------------
     def _on_sample(self, sample: zenoh.Sample) -> None:
+        if self._admit(sample, recovered=False):
+            self._enqueue(sample)
+
+    def _admit(self, sample: zenoh.Sample, recovered: bool) -> bool:
+        """Each source's samples once. Its first one sets where the recorder's own history
+        query ends; below it, Zenoh's late history (it came out of order here, too) and the
+        recorder's replies are told apart by sequence number."""
+        info = sample.source_info
+        if info is None:
+            return not recovered
+        source, sn = (str(info.source_id.zid), int(info.source_id.eid)), int(info.source_sn)
+        with self._sources_lock:
+            first = self._first_sn.setdefault(source, sn)
+            if first == sn and not recovered:
+                if sn > 0:  # what is before it in the publisher's cache
+                    self._history_wanted.put((*source, sn))
+                return True
+            if sn >= first:
+                return not recovered  # Zenoh's live ones; replies were asked for less
+            early = self._early_sn.setdefault(source, set())
+            if sn in early:
+                return False
+            early.add(sn)
+            return True
+
+    def _enqueue(self, sample: zenoh.Sample) -> None:
         try:
             self._queue.put_nowait((str(sample.key_expr), sample.payload.to_bytes(), 0))
             self.received += 1
         except queue.Full:
             self.dropped += 1
+
+    def _fetch_history(self) -> None:
+        """Until stopped: the cached samples before a source's first one (module doc)."""
+        while not self._stop.is_set():
+            try:
+                zid, eid, sn = self._history_wanted.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            selector = f"{self.key}/@adv/*/{zid}/{eid}/**?_sn=..{sn - 1}"
+            replies = self._session.get(
+                selector,
+                accept_replies=zenoh.ReplyKeyExpr.ANY,  # the samples keep their own keys
+                consolidation=zenoh.ConsolidationMode.NONE,
+                timeout=HISTORY_TIMEOUT_S,
+            )
+            for reply in replies:
+                if reply.ok is not None and self._admit(reply.ok, recovered=True):
+                    self._enqueue(reply.ok)
+                    self.recovered += 1
 
     def _on_miss(self, miss: zenoh.ext.Miss) -> None:
         n = int(miss.nb)
@@ -219,6 +283,7 @@ class Recorder:
         return self.finish()
 
     def finish(self) -> dict[str, Any]:
+        self._history.join()
         self._misses.undeclare()
         self._sub.undeclare()
         self._stats.undeclare()
@@ -235,6 +300,7 @@ class Recorder:
             "topics": dict(sorted(self.topics.items())),
             "dropped": self.dropped,
             "missed": self.missed,
+            "recovered": self.recovered,
             "gaps": self.gaps,
             "out": str(self.out),
             "files": [str(f) for f in self.files],
