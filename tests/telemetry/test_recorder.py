@@ -147,6 +147,7 @@ def test_recorder_exit_json_on_sigterm(tmp_path: Path) -> None:
         "topics": {},
         "dropped": 0,
         "missed": 0,
+        "recovered": 0,
         "gaps": [],
         "out": str(out),
         "files": [str(out)],
