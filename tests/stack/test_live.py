@@ -7,6 +7,7 @@ import itertools
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,13 +54,13 @@ def _wait_processed(pipeline: Pipeline, n: int) -> None:
 
 
 def _paper_pipeline(
-    publish: object = None, monitor: BusMonitor | None = None
+    publish: Callable[[str, object], None] | None = None, monitor: BusMonitor | None = None
 ) -> tuple[Codec, Pipeline]:
     codec = Codec(load_profile("vehicle_stack"))
     gm = load_grade_map(REPLAY / "paper-sim.map.csv")
     refs = References(load_route(REPLAY / "paper-sim.route.csv"), gm)
     health = bus_health(monitor) if monitor is not None else None
-    pipeline = Pipeline(Config(), codec, gm, refs, publish=publish, bus_health=health)  # type: ignore[arg-type]
+    pipeline = Pipeline(Config(), codec, gm, refs, publish=publish, bus_health=health)
     return codec, pipeline
 
 
