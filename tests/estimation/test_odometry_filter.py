@@ -50,3 +50,25 @@ def test_odometry_filter_is_honest_about_correlated_fixes() -> None:
         coverage[correlation] = float(np.mean(inside[50:]))
     assert coverage[rho] >= 0.9
     assert coverage[0.0] < 0.8
+
+
+def test_drive_is_f_p_ft_plus_q() -> None:
+    """drive() writes the process out in floats: each step is the numpy F P F^T + Q from
+    the same state to rounding (numpy's products round differently, by an ulp)."""
+    from vehicle_stack.estimation.odometry_filter import OdometryFilter, OdometryNoise
+
+    rng = np.random.default_rng(3)
+    noise = OdometryNoise()
+    f = OdometryFilter(noise, 0.0)
+    for k in range(2000):
+        x, P = f.x.copy(), f.P.copy()
+        ds, std, dt = float(rng.uniform(0.0, 0.5)), 0.03, 0.02
+        F = np.eye(3)
+        F[0, 1] = -ds / (1.0 + x[1]) ** 2
+        x[0] += ds / (1.0 + x[1])
+        P = F @ P @ F.T + np.diag([(std * dt) ** 2, noise.eps_rw_per_sqrt_m**2 * ds, 0.0])
+        f.drive(ds, std, dt)
+        assert np.array_equal(f.x, x)
+        np.testing.assert_allclose(f.P, P, rtol=1e-12, atol=1e-18)
+        if k % 100 == 99:  # a fix couples f, the third state, to s
+            f.update_position(float(rng.normal(0.0, 1.0)), 2.0, force=True, correlation=0.75)

@@ -24,7 +24,9 @@ arrive bias-corrected (the paper's calibrated b t). With the grade-error state o
 map error is allowed for as white process noise of the same power.
 
 Updates use the Joseph form, so the covariance stays symmetric positive definite, and a
-chi-square gate on the normalized innovation squared rejects outliers. Pure numpy: no I/O.
+chi-square gate on the normalized innovation squared rejects outliers. The paper's filter
+(n = 2, no extension state) predicts and updates in plain floats (kalman2.py: numpy's
+per-call cost dominates on 2x2 matrices), the extended ones with numpy. Pure: no I/O.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from vehicle_stack.estimation import kalman2
 from vehicle_stack.estimation.dead_reckoning import DeadReckoning
 from vehicle_stack.estimation.map_filter import (
     CHI2_1DOF_999,
@@ -110,6 +113,7 @@ class GradeMapEKF:
         self.x[IDX_S] = s0_m
         self.x[IDX_V] = v0_mps
         self.P = np.diag(var)
+        self._eye = np.eye(self.n)  # read only
         self.gate = gate
 
     # -- helpers -------------------------------------------------------------------------
@@ -138,8 +142,34 @@ class GradeMapEKF:
         known input."""
         if dt <= 0.0:
             return
+        if self.n == 2:
+            self._predict_paper(dt, a_sensor, accel_std)
+            return
         self.x, F, Q = self._transition(dt, a_sensor, accel_std)
         self.P = F @ self.P @ F.T + Q
+
+    def _predict_paper(self, dt: float, a_sensor: float, accel_std: float) -> None:
+        """:meth:`predict` of the paper's filter (x = [s, v]) in plain floats: the model of
+        :meth:`_transition` without the extension states."""
+        s, v = self.x.tolist()
+        p, dp = self._grade(s)
+        F = (1.0, dt, -G * dp * dt, 1.0)
+        Q = (0.0, 0.0, 0.0, self._q_v(v, dt, accel_std))
+        x, P = self.x, self.P  # written in place: item by item is the cheapest
+        x[IDX_S], x[IDX_V] = s + v * dt, v + (a_sensor - G * p) * dt
+        P[0, 0], P[0, 1], P[1, 0], P[1, 1] = kalman2.propagate(P.ravel().tolist(), F, Q)
+
+    def _q_v(self, v: float, dt: float, accel_std: float) -> float:
+        """The speed's process noise over dt: the accelerometer's white noise and, without
+        the grade-error state, the map's grade error as white noise of the same power (an
+        acceleration error correlated over grade_corr_m, i.e. over tau_c = grade_corr_m /
+        v)."""
+        q_v = accel_std**2 * dt * dt
+        if not self.estimate_grade_error:
+            nz = self.noise
+            tau_c = nz.grade_corr_m / max(abs(v), 1.0)
+            q_v += (G * nz.grade_std) ** 2 * 2.0 * tau_c * dt
+        return q_v
 
     def _transition(
         self, dt: float, a_sensor: float, accel_std: float
@@ -148,14 +178,13 @@ class GradeMapEKF:
         model, shared by both backends)."""
         nz = self.noise
         x = self.x.copy()
-        s, v = x[IDX_S], x[IDX_V]
+        s, v = x[:2].tolist()  # floats: numpy scalars' arithmetic is several times slower
         p, dp = self._grade(s)
-        F = np.eye(self.n)
+        F = self._eye.copy()
         Q = np.zeros((self.n, self.n))
         F[IDX_S, IDX_V] = dt
         F[IDX_V, IDX_S] = -G * dp * dt
         a = a_sensor - self.bias - G * (p + self.grade_error)
-        q_v = accel_std**2 * dt * dt
         if self.estimate_bias:
             F[IDX_V, self.i_b] = -dt
             F[self.i_b, self.i_r] = dt
@@ -167,12 +196,7 @@ class GradeMapEKF:
             F[self.i_d, self.i_d] = phi
             Q[self.i_d, self.i_d] = nz.grade_std**2 * (1.0 - phi * phi)
             x[self.i_d] *= phi
-        else:
-            # the map's grade error as white noise of the same power: an acceleration
-            # error correlated over grade_corr_m, i.e. over tau_c = grade_corr_m / v.
-            tau_c = nz.grade_corr_m / max(abs(v), 1.0)
-            q_v += (G * nz.grade_std) ** 2 * 2.0 * tau_c * dt
-        Q[IDX_V, IDX_V] = q_v
+        Q[IDX_V, IDX_V] = self._q_v(v, dt, accel_std)
         x[IDX_S] = s + v * dt
         x[IDX_V] = v + a * dt
         return x, F, Q
@@ -230,6 +254,8 @@ class GradeMapEKF:
 
     # -- measurements --------------------------------------------------------------------
     def _update(self, y: float, H: Array, r: float, force: bool = False) -> Innovation:
+        if self.n == 2:
+            return self._update_paper(y, H, r, force)
         PHt = self.P @ H
         s_var = float(H @ PHt) + r
         nis = y * y / s_var
@@ -237,8 +263,26 @@ class GradeMapEKF:
             return Innovation(y, s_var, nis, False)
         K = PHt / s_var
         self.x = self.x + K * y
-        IKH = np.eye(self.n) - np.outer(K, H)
-        self.P = IKH @ self.P @ IKH.T + r * np.outer(K, K)
+        Kc = K[:, None]  # K as a column: Kc * H is np.outer(K, H) without its checks
+        IKH = self._eye - Kc * H
+        self.P = IKH @ self.P @ IKH.T + r * (Kc * K)
+        return Innovation(y, s_var, nis, True)
+
+    def _update_paper(self, y: float, H: Array, r: float, force: bool) -> Innovation:
+        """:meth:`_update` of the paper's filter (x = [s, v]) in plain floats (y and r may
+        come as numpy scalars, whose arithmetic is several times slower)."""
+        y, r = float(y), float(r)
+        x, P = self.x, self.P
+        p = P.ravel().tolist()
+        h = H.tolist()
+        (a0, a1), s_var = kalman2.innovation_variance(p, h, r)
+        nis = y * y / s_var
+        if nis > self.gate and not force:
+            return Innovation(y, s_var, nis, False)
+        k0, k1 = a0 / s_var, a1 / s_var
+        s, v = x.tolist()
+        x[IDX_S], x[IDX_V] = s + k0 * y, v + k1 * y
+        P[0, 0], P[0, 1], P[1, 0], P[1, 1] = kalman2.joseph_update(p, (k0, k1), h, r)
         return Innovation(y, s_var, nis, True)
 
     def update_speed(self, v_m: float, wheel_std: float, force: bool = False) -> Innovation:
@@ -246,7 +290,7 @@ class GradeMapEKF:
 
         ``force`` skips the gate: when the speed has been gated out for a while, the
         filter, not the wheels, is wrong."""
-        v, eps = self.x[IDX_V], self.eps
+        v, eps = float(self.x[IDX_V]), self.eps
         H = np.zeros(self.n)
         H[IDX_V] = 1.0 + eps
         r = wheel_std**2

@@ -21,8 +21,8 @@ band covered the error 56-80 % of the time on the hilly drive, seeds 1-3). So f 
 fix it decays by the windows' overlap rho (f' = rho f + w, var w = sigma^2 (1 - rho^2),
 sigma the fix's std: a first-order Gauss-Markov error, rho = 1 - distance / window, the
 correlation of two averages over windows that far apart), and a small white part n
-(``fix_white_fraction`` of the variance) keeps the update regular. Pure numpy,
-Joseph-form updates.
+(``fix_white_fraction`` of the variance) keeps the update regular. Pure:
+numpy, the per-sample drive written out in floats; Joseph-form updates.
 """
 
 from __future__ import annotations
@@ -92,12 +92,18 @@ class OdometryFilter:
         """Drive the odometer distance ds_m (wheel noise wheel_std over dt seconds)."""
         if ds_m <= 0.0 and dt <= 0.0:
             return
-        eps = self.x[1]
-        F = np.eye(3)
-        F[0, 1] = -ds_m / (1.0 + eps) ** 2
-        self.x[0] += ds_m / (1.0 + eps)
-        Q = np.diag([(wheel_std * dt) ** 2, self.noise.eps_rw_per_sqrt_m**2 * abs(ds_m), 0.0])
-        self.P = F @ self.P @ F.T + Q
+        x, P = self.x, self.P
+        eps = float(x[1])
+        f = -ds_m / (1.0 + eps) ** 2  # F = I + f e_0 e_1^T: ds / (1 + eps) by eps
+        x[0] += ds_m / (1.0 + eps)
+        # F P F^T + Q written out in floats, in place (numpy costs about 1 us a call on
+        # 3x3): F adds f times row 1 to row 0, F^T f times column 1 to column 0
+        (p00, p01, p02), (p10, p11, p12), (p20, p21, _) = P.tolist()
+        r00, r01 = p00 + f * p10, p01 + f * p11
+        P[0, 0] = r00 + r01 * f + (wheel_std * dt) ** 2
+        P[0, 1], P[0, 2] = r01, p02 + f * p12
+        P[1, 0], P[2, 0] = p10 + p11 * f, p20 + p21 * f
+        P[1, 1] = p11 + self.noise.eps_rw_per_sqrt_m**2 * abs(ds_m)
 
     def anchor(self, s_m: float, var: float) -> None:
         """Position known from a fix (a global start's lock): s = s_m, its error that
