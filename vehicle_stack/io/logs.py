@@ -14,6 +14,7 @@ from can.io.generic import MessageReader
 from can.io.player import MESSAGE_READERS
 
 from vehicle_stack.errors import InputError
+from vehicle_stack.io.readers import TEXT_READERS, BadLine, ReadError, TextRecords, Unsupported
 
 log = logging.getLogger(__name__)
 
@@ -176,11 +177,31 @@ class LogFrames:
             self._bad(path, n, None, ValueError(f"truncated: {missing} bytes missing at the end"))
 
     def _text_frames(self, path: Path, n: int) -> Iterator[can.Message]:
-        opener = gzip.open if path.name.lower().endswith(".gz") else open
-        try:
-            text = opener(path, "rt", encoding="utf-8", errors="surrogateescape")
-        except OSError as exc:
-            raise InputError(f"{path}: cannot open log: {exc.strerror or exc}") from None
+        read = TEXT_READERS.get(_base_suffix(path))
+        if read is not None:
+            try:
+                yield from self._fast_text_frames(path, n, read)
+                return
+            except Unsupported as exc:  # raised before the reader's first record
+                log.debug("%s: python-can's reader reads it: %s", path, exc)
+        yield from self._python_can_text_frames(path, n)
+
+    def _fast_text_frames(self, path: Path, n: int, read: TextRecords) -> Iterator[can.Message]:
+        """The frames of a fast reader (io/readers/): the same frames, the same bad
+        records at the same lines as python-can's reader resumed after each."""
+        with _open_text(path) as text:
+            try:
+                for record in read(text):
+                    if isinstance(record, BadLine):
+                        self._bad(path, n, record.line, record.error)
+                    else:
+                        n += 1
+                        yield record
+            except ReadError as exc:  # the file itself (a cut or bad .gz)
+                self._bad(path, n, exc.line, exc.error)
+
+    def _python_can_text_frames(self, path: Path, n: int) -> Iterator[can.Message]:
+        text = _open_text(path)
         header: list[str] | None = None
         with text:
             lines = _Lines(text, [], 0)
@@ -202,6 +223,15 @@ class LogFrames:
                     lines = _Lines(text, header, lines.number)
                 else:  # bad before the first frame: the lines before the bad one
                     lines = _Lines(text, (lines.seen or [])[:-1], lines.number)
+
+
+def _open_text(path: Path) -> TextIO:
+    opener: Any = gzip.open if path.name.lower().endswith(".gz") else open
+    try:
+        text: TextIO = opener(path, "rt", encoding="utf-8", errors="surrogateescape")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot open log: {exc.strerror or exc}") from None
+    return text
 
 
 class _Lines:

@@ -1,0 +1,21 @@
+"""Fast readers of the log formats that dominate real use, by suffix (as python-can's
+``MESSAGE_READERS``): each gives exactly python-can's frames, and python-can's reader's
+error on a line it refuses (``BadLine``), faster. ``io/logs.py`` uses them for these
+suffixes and python-can's readers for the others (and for a file a fast reader does not
+take: ``Unsupported``)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import TextIO
+
+import can
+
+from vehicle_stack.io.readers import asc, candump
+from vehicle_stack.io.readers.lines import BadLine, ReadError, Unsupported
+
+TextRecords = Callable[[TextIO], Iterator[can.Message | BadLine]]
+
+TEXT_READERS: dict[str, TextRecords] = {".log": candump.records, ".asc": asc.records}
+
+__all__ = ["TEXT_READERS", "BadLine", "ReadError", "TextRecords", "Unsupported"]

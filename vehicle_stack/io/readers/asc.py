@@ -1,0 +1,123 @@
+"""Vector ASC text logs (``.asc``): python-can's ``ASCReader``'s frames, faster.
+
+The header (date, ``base``, comments, ``internal events logged``) is read by python-can's
+reader itself (``ASCReader._extract_header``, its one method for it, on the file's first
+lines), so its state and the lines it takes are python-can's. A file in ``base dec``, or
+whose header python-can refuses, is read by python-can's reader from the start
+(``Unsupported``). Then one regular expression over a chunk of lines takes the classic
+data frames as CANoe and python-can write them (``0.019968 1  64  Rx   d 4 64 00 00 00
+Length = ...``); their frames are built column-wise with ``map``. A line python-can skips
+(a comment, trigger block, statistic, chip status) is skipped by its own test
+(``ASC_MESSAGE_REGEX``), and any other line (a remote, error or CAN FD frame, fewer data
+bytes than the DLC, a bad record) goes to python-can's reader alone behind a header line
+that sets its state as the file's did (base hex, timestamps relative as ``can.LogReader``
+reads them): its frame or its error.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from collections.abc import Iterator
+from typing import Any, TextIO
+
+import can
+from can.io.asc import ASC_MESSAGE_REGEX, ASCReader
+
+from vehicle_stack.io.readers.lines import (
+    BadLine,
+    LineSource,
+    ReadError,
+    Unsupported,
+    chunks,
+    python_can_line,
+)
+
+# timestamp, channel, id, extended, direction, DLC, the data bytes that follow, the rest;
+# or any other line
+_LINE = re.compile(
+    r"^(?:[ \t]*(\d+\.\d+)[ \t]+(\d+)[ \t]+([0-9A-Fa-f]+)([xX]?)[ \t]+(Rx|Tx)[ \t]+d[ \t]+"
+    r"([0-8])((?:[ \t]+[0-9A-Fa-f]{2})*)(?:[ \t].*)?|(.*))$",
+    re.MULTILINE | re.ASCII,
+)
+_HEAD = ["no internal events logged\n"]  # ends python-can's header with nothing else set
+Row = tuple[str, str, str, str, str, str, str, str]
+
+
+def records(text: TextIO) -> Iterator[can.Message | BadLine]:
+    """The frames of the file in order, a BadLine where python-can's reader raises;
+    Unsupported before any record for a file python-can's reader must read."""
+    parts = chunks(text)
+    rest: list[tuple[int, list[str]]] = []
+    source: Any = LineSource(_header_lines(parts, rest))  # python-can reads any lines
+    header = ASCReader(source)
+    try:
+        header._extract_header()
+    except ReadError:
+        raise
+    except Exception as exc:  # a header python-can refuses: its reader says how
+        raise Unsupported(str(exc)) from None
+    if header.base != "hex":
+        raise Unsupported(f"base {header.base}")
+    for first, lines in itertools.chain(rest, parts):
+        yield from _body(lines, first)
+
+
+def _header_lines(parts: Iterator[tuple[int, list[str]]], rest: list[Any]) -> Iterator[str]:
+    """The file's lines one by one for python-can's header reader; ``rest`` gets the
+    (first line number, lines) of the chunk behind the last line it took."""
+    for first, lines in parts:
+        for i, line in enumerate(lines):
+            rest[:] = [(first + i + 1, lines[i + 1 :])]
+            yield line
+
+
+def _body(lines: list[str], first: int) -> Iterator[can.Message | BadLine]:
+    run: list[Row] = []
+    payloads: list[bytearray] = []
+    for i, row in enumerate(_LINE.findall("".join(lines))[: len(lines)]):
+        if row[0]:
+            payload = _payload(row[6], int(row[5]))
+            if payload is not None:
+                run.append(row)
+                payloads.append(payload)
+                continue
+        yield from _frames(run, payloads)
+        run, payloads = [], []
+        if ASC_MESSAGE_REGEX.match(lines[i].strip()):  # python-can skips the others
+            yield from python_can_line(ASCReader, _HEAD, lines[i], first + i)
+    yield from _frames(run, payloads)
+
+
+def _payload(data: str, dlc: int) -> bytearray | None:
+    """The first ``dlc`` bytes of the data as python-can takes them (``split()[:dlc]``),
+    or None when there are fewer (python-can parses what follows, or raises)."""
+    try:
+        payload = bytearray.fromhex(data[: 3 * dlc])  # the bytes as one space apart
+    except ValueError:
+        payload = bytearray()
+    if len(payload) == dlc:
+        return payload
+    tokens = data.split()[:dlc]
+    return bytearray.fromhex(" ".join(tokens)) if len(tokens) == dlc else None
+
+
+def _frames(rows: list[Row], payloads: list[bytearray]) -> Iterator[can.Message]:
+    """The frames of rows of the classic form, built column by column with the values
+    python-can's reader gives (``Message``'s positional arguments)."""
+    if not rows:
+        return
+    ts, channel, ids, ext, direction, dlc, _, _ = zip(*rows, strict=True)
+    yield from map(
+        can.Message,
+        map(float, ts),
+        [int(i, 16) for i in ids],
+        [x != "" for x in ext],
+        [False] * len(rows),  # remote
+        [False] * len(rows),  # error
+        [int(c) - 1 for c in channel],
+        map(int, dlc),
+        payloads,
+        [False] * len(rows),  # FD
+        [d == "Rx" for d in direction],
+    )
