@@ -19,10 +19,10 @@ from tests.conftest import REPLAY_DIR
 from vehicle_stack.errors import InputError
 from vehicle_stack.io import logs
 from vehicle_stack.io.logs import read_log
-from vehicle_stack.io.readers import TEXT_READERS
+from vehicle_stack.io.readers import BINARY_READERS, TEXT_READERS
 
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
-FAST_SUFFIXES = tuple(TEXT_READERS)
+FAST_SUFFIXES = (*TEXT_READERS, *BINARY_READERS)
 
 
 def data_logs() -> list[Path]:
@@ -71,6 +71,7 @@ def python_can_outcome(path: Path, skip_bad: bool) -> tuple[Any, ...]:
     """The same through python-can's readers (the stack's path without the fast ones)."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(logs, "TEXT_READERS", {})
+        mp.setattr(logs, "BINARY_READERS", {})
         return outcome(path, skip_bad)
 
 
@@ -94,10 +95,15 @@ def test_the_frames_are_python_cans(path: Path) -> None:
 
 
 def damaged(path: Path, tmp: Path) -> Iterator[Path]:
-    """Copies of a log: bad lines in the middle, cut mid-line, gzipped, a cut gzip."""
+    """Copies of a log: bad lines in the middle (a text log) or bytes overwritten there (a
+    binary one), a bad start, cut in the middle, gzipped, a cut gzip."""
     raw = path.read_bytes()
     lines = raw.splitlines(keepends=True)
     half = len(lines) // 2
+    if path.suffix == ".blf":
+        mid = len(raw) // 2
+        lines = [raw[:mid], raw[mid + 16 :]]
+        half = 1
     bad = [
         b"this line is no frame\n",
         b"(1.5) can0 12G#00\n",
@@ -109,6 +115,8 @@ def damaged(path: Path, tmp: Path) -> Iterator[Path]:
         "bad-first": b"".join([*bad, *lines]),
         "cut": raw[: len(raw) * 3 // 5],
     }
+    if path.suffix == ".blf":  # the header kept: the damage is in the objects
+        variants["bad-first"] = raw[:144] + bytes(16) + raw[160:]
     for name, content in variants.items():
         out = tmp / f"{name}-{path.name}"
         out.write_bytes(content)
@@ -194,4 +202,35 @@ def test_every_line_form_as_python_can_reads_it(name: str, text: str, tmp_path: 
     assert_same_outcomes(path)
     shutil.copy(path, tmp_path / f"copy-{name}")
     for copy in damaged(tmp_path / f"copy-{name}", tmp_path):
+        assert_same_outcomes(copy)
+
+
+def test_blf_of_every_object_kind_and_split_objects(tmp_path: Path) -> None:
+    """python-can's writer with small containers (objects cut across containers: the tail
+    carried on) and every kind of frame it writes: classic, extended, remote, CAN FD with
+    BRS and ESI, error frames, on two channels and both directions."""
+    path = tmp_path / "kinds.blf"
+    with can.BLFWriter(str(path), max_container_size=1000) as writer:
+        for i in range(3000):
+            kind = i % 6
+            writer.on_message_received(
+                can.Message(
+                    timestamp=1780000000.0 + i * 0.000137,
+                    arbitration_id=(0x1ABCDE00 + i) if kind == 1 else (0x100 + i % 0x700),
+                    is_extended_id=kind == 1,
+                    is_remote_frame=kind == 2,
+                    is_error_frame=kind == 5,
+                    is_fd=kind in (3, 4),
+                    bitrate_switch=kind == 3,
+                    error_state_indicator=kind == 4,
+                    is_rx=i % 7 != 0,
+                    channel=i % 2 + 1,
+                    dlc=i % 9 if kind == 2 else None,
+                    data=bytes(range(i % 9)) if kind not in (3, 4) else bytes(range(48)),
+                )
+            )
+    reference = [frame_key(f) for f in can.LogReader(str(path))]
+    assert len(reference) == 3000
+    assert [frame_key(f) for f in read_log(path)] == reference
+    for copy in damaged(path, tmp_path):
         assert_same_outcomes(copy)

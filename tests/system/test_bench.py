@@ -43,11 +43,13 @@ def check(result: dict, figures: list[str]) -> None:
 
 @pytest.mark.slow
 def test_quick_bench_of_the_offline_figures(tmp_path: Path) -> None:
-    figures = ["decode", "ekf", "mpc"]  # dp_plan, replay, ...: the long test
+    figures = ["decode", "log_read", "ekf", "mpc"]  # dp_plan, replay, ...: the long test
     result = run_bench(tmp_path, ",".join(figures))
     check(result, figures)
     fig = result["figures"]
     assert fig["decode"]["batch"]["identical"]
+    for fmt in (".log", ".asc", ".blf"):
+        assert all(f["identical"] for f in fig["log_read"]["formats"][fmt]["files"]), fmt
     assert fig["ekf"]["max_abs_diff_vs_filterpy"] < 1e-9
     assert fig["mpc"]["n5"]["max_abs_du_fresh_n"] < 5.0  # the same QP: the same u, to OSQP's eps
 
@@ -55,7 +57,8 @@ def test_quick_bench_of_the_offline_figures(tmp_path: Path) -> None:
 @pytest.mark.skipif(not LONG, reason="VEHICLE_STACK_LONG_TESTS=1: the whole quick suite")
 def test_quick_bench_of_every_figure(tmp_path: Path) -> None:
     result = run_bench(tmp_path, None)
-    check(result, ["decode", "ekf", "mpc", "dp_plan", "replay", "live_loop", "telemetry", "fleet"])
+    figures = ["decode", "log_read", "ekf", "mpc", "dp_plan", "replay", "live_loop", "telemetry"]
+    check(result, [*figures, "fleet"])
     fig = result["figures"]
     assert abs(fig["dp_plan"]["numpy_plain_cost_rel_diff"]) < 1e-6
     assert fig["telemetry"]["burst"]["lossless"]

@@ -25,7 +25,17 @@ from typing import Any
 from vehicle_stack.bench import benchlib
 
 RESULTS = Path(__file__).resolve().parents[2] / "bench" / "results.json"  # of a checkout
-FIGURES = ("decode", "ekf", "mpc", "dp_plan", "replay", "live_loop", "telemetry", "fleet")
+FIGURES = (
+    "decode",
+    "log_read",
+    "ekf",
+    "mpc",
+    "dp_plan",
+    "replay",
+    "live_loop",
+    "telemetry",
+    "fleet",
+)
 TIMEOUT_S = 900.0
 NICE = -10  # the machine is shared: the scripts run ahead of other tenants when allowed
 

@@ -14,7 +14,14 @@ from can.io.generic import MessageReader
 from can.io.player import MESSAGE_READERS
 
 from vehicle_stack.errors import InputError
-from vehicle_stack.io.readers import TEXT_READERS, BadLine, ReadError, TextRecords, Unsupported
+from vehicle_stack.io.readers import (
+    BINARY_READERS,
+    TEXT_READERS,
+    BadLine,
+    ReadError,
+    TextRecords,
+    Unsupported,
+)
 
 log = logging.getLogger(__name__)
 
@@ -118,6 +125,10 @@ class LogFrames:
     ``.mf4``) has no line to resync on: its first bad record ends the file there, counted
     as one skipped record; a BLF shorter than its header's file size is such a record too
     (python-can's reader stops at the cut without a word).
+
+    candump ``.log``, ``.asc`` and ``.blf`` (also ``.gz``) are read by the fast readers of
+    ``io/readers/``: python-can's frames, and the same bad records at the same lines as
+    python-can's readers resumed as above (tests/io/test_readers.py).
     """
 
     path: Path
@@ -163,8 +174,10 @@ class LogFrames:
 
     def _binary_frames(self, path: Path, n: int) -> Iterator[can.Message]:
         reader = _open_reader(path, str(path))
+        fast = BINARY_READERS.get(_base_suffix(path))
+        frames = reader if fast is None else fast(reader, lambda: _open_reader(path, str(path)))
         try:
-            for frame in reader:
+            for frame in frames:
                 n += 1
                 yield frame
         except Exception as exc:  # the readers raise what their parsers raise

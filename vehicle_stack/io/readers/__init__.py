@@ -7,15 +7,28 @@ take: ``Unsupported``)."""
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from typing import TextIO
+from typing import Any, TextIO
 
 import can
+from can.io.generic import MessageReader
 
-from vehicle_stack.io.readers import asc, candump
+from vehicle_stack.io.readers import asc, blf, candump
 from vehicle_stack.io.readers.lines import BadLine, ReadError, Unsupported
 
 TextRecords = Callable[[TextIO], Iterator[can.Message | BadLine]]
 
-TEXT_READERS: dict[str, TextRecords] = {".log": candump.records, ".asc": asc.records}
+BinaryRecords = Callable[[Any, Callable[[], MessageReader]], Iterator[can.Message]]
 
-__all__ = ["TEXT_READERS", "BadLine", "ReadError", "TextRecords", "Unsupported"]
+TEXT_READERS: dict[str, TextRecords] = {".log": candump.records, ".asc": asc.records}
+# on python-can's reader of the file (its header read), with a way to open a fresh one
+BINARY_READERS: dict[str, BinaryRecords] = {".blf": blf.records}
+
+__all__ = [
+    "BINARY_READERS",
+    "TEXT_READERS",
+    "BadLine",
+    "BinaryRecords",
+    "ReadError",
+    "TextRecords",
+    "Unsupported",
+]
