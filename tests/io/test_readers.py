@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import gzip
 import shutil
-import struct
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,7 @@ from tests.conftest import REPLAY_DIR
 from vehicle_stack.errors import InputError
 from vehicle_stack.io import logs
 from vehicle_stack.io.logs import read_log
-from vehicle_stack.io.readers import BINARY_READERS, TEXT_READERS
+from vehicle_stack.io.readers import BINARY_READERS, TEXT_READERS, frame_fields
 
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 FAST_SUFFIXES = (*TEXT_READERS, *BINARY_READERS)
@@ -37,31 +36,11 @@ def data_logs() -> list[Path]:
 LOGS = [pytest.param(p, id=p.name) for p in data_logs()]
 
 
-def frame_key(m: can.Message) -> tuple[Any, ...]:
-    """Every field of a frame; the timestamp bit for bit."""
-    return (
-        type(m.timestamp),
-        struct.pack("<d", m.timestamp),
-        m.arbitration_id,
-        m.is_extended_id,
-        m.is_remote_frame,
-        m.is_error_frame,
-        m.is_fd,
-        m.bitrate_switch,
-        m.error_state_indicator,
-        m.dlc,
-        type(m.data),
-        bytes(m.data),
-        m.channel,
-        m.is_rx,
-    )
-
-
 def outcome(path: Path, skip_bad: bool) -> tuple[Any, ...]:
     """What ``read_log`` gives: the frames, the skipped records, or the error's line."""
     frames = read_log(path, skip_bad=skip_bad)
     try:
-        got = [frame_key(f) for f in frames]
+        got = [frame_fields(f) for f in frames]
     except InputError as exc:
         return ("error", str(exc))
     return ("frames", got, [(r.record, r.line, r.reason) for r in frames.skipped])
@@ -89,9 +68,9 @@ def test_there_are_logs_of_each_fast_format() -> None:
 
 @pytest.mark.parametrize("path", LOGS)
 def test_the_frames_are_python_cans(path: Path) -> None:
-    reference = [frame_key(f) for f in can.LogReader(str(path))]
+    reference = [frame_fields(f) for f in can.LogReader(str(path))]
     assert reference
-    assert [frame_key(f) for f in read_log(path)] == reference
+    assert [frame_fields(f) for f in read_log(path)] == reference
 
 
 def damaged(path: Path, tmp: Path) -> Iterator[Path]:
@@ -229,8 +208,8 @@ def test_blf_of_every_object_kind_and_split_objects(tmp_path: Path) -> None:
                     data=bytes(range(i % 9)) if kind not in (3, 4) else bytes(range(48)),
                 )
             )
-    reference = [frame_key(f) for f in can.LogReader(str(path))]
+    reference = [frame_fields(f) for f in can.LogReader(str(path))]
     assert len(reference) == 3000
-    assert [frame_key(f) for f in read_log(path)] == reference
+    assert [frame_fields(f) for f in read_log(path)] == reference
     for copy in damaged(path, tmp_path):
         assert_same_outcomes(copy)

@@ -12,7 +12,6 @@ Usage: ``python -m vehicle_stack.bench.log_read [--quick]``.
 
 from __future__ import annotations
 
-import struct
 import tempfile
 import time
 from collections import deque
@@ -24,6 +23,7 @@ import can
 
 from vehicle_stack.bench import benchlib
 from vehicle_stack.io.logs import read_log, write_log
+from vehicle_stack.io.readers import frame_fields
 
 GENESIS = (
     Path(__file__).resolve().parents[3]
@@ -46,26 +46,9 @@ def best_s(fn: Callable[[], Iterable[can.Message]], repeats: int) -> float:
     return out
 
 
-def key(m: can.Message) -> tuple[Any, ...]:
-    return (
-        struct.pack("<d", m.timestamp),
-        m.arbitration_id,
-        m.is_extended_id,
-        m.is_remote_frame,
-        m.is_error_frame,
-        m.is_fd,
-        m.bitrate_switch,
-        m.error_state_indicator,
-        m.dlc,
-        bytes(m.data),
-        m.channel,
-        m.is_rx,
-    )
-
-
 def measure(path: Path, repeats: int) -> dict[str, Any]:
-    keys = [key(f) for f in read_log(path)]
-    identical = keys == [key(f) for f in can.LogReader(str(path))]
+    keys = [frame_fields(f) for f in read_log(path)]
+    identical = keys == [frame_fields(f) for f in can.LogReader(str(path))]
     frames = len(keys)
     del keys  # not kept through the timing (the collector would walk them)
     fast = slow = float("inf")

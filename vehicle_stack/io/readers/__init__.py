@@ -6,6 +6,7 @@ take: ``Unsupported``)."""
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable, Iterator
 from typing import Any, TextIO
 
@@ -23,6 +24,28 @@ TEXT_READERS: dict[str, TextRecords] = {".log": candump.records, ".asc": asc.rec
 # on python-can's reader of the file (its header read), with a way to open a fresh one
 BINARY_READERS: dict[str, BinaryRecords] = {".blf": blf.records}
 
+
+def frame_fields(m: can.Message) -> tuple[Any, ...]:
+    """Every field of a frame, the timestamp's type and bits too: what "python-can's
+    frames exactly" compares (the tests, the benchmark)."""
+    return (
+        type(m.timestamp),
+        struct.pack("<d", m.timestamp),
+        m.arbitration_id,
+        m.is_extended_id,
+        m.is_remote_frame,
+        m.is_error_frame,
+        m.is_fd,
+        m.bitrate_switch,
+        m.error_state_indicator,
+        m.dlc,
+        type(m.data),
+        bytes(m.data),
+        m.channel,
+        m.is_rx,
+    )
+
+
 __all__ = [
     "BINARY_READERS",
     "TEXT_READERS",
@@ -31,4 +54,5 @@ __all__ = [
     "ReadError",
     "TextRecords",
     "Unsupported",
+    "frame_fields",
 ]

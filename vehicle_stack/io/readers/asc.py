@@ -73,6 +73,7 @@ def _header_lines(parts: Iterator[tuple[int, list[str]]], rest: list[Any]) -> It
 
 
 def _body(lines: list[str], first: int) -> Iterator[can.Message | BadLine]:
+    """A chunk of lines after the header: runs of classic frames, python-can on the rest."""
     run: list[Row] = []
     payloads: list[bytearray] = []
     for i, row in enumerate(_LINE.findall("".join(lines))[: len(lines)]):
