@@ -27,6 +27,7 @@ from vehicle_stack.bench import benchlib
 RESULTS = Path(__file__).resolve().parents[2] / "bench" / "results.json"  # of a checkout
 FIGURES = (
     "decode",
+    "log_read",
     "ekf",
     "odometry",
     "mpc",
