@@ -10,6 +10,7 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -27,18 +28,26 @@ from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint, zenoh_config
 WAIT_S = 60.0  # for what a loaded machine may delay; the tests go on as soon as it came
 
 
-def _publish_paced(pub: TelemetryPublisher, n: int, rate_hz: float) -> None:
-    """Message i: wheel speeds (even i) or IMU (odd i) with i in a field, at rate_hz."""
+def _paced(n: int, rate_hz: float, send: Callable[[int, float], None]) -> None:
+    """send(i, t) for i in range(n), at rate_hz (t = i / rate_hz)."""
     start = time.perf_counter()
     for i in range(n):
         delay = start + i / rate_hz - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
-        t = i / rate_hz
+        send(i, i / rate_hz)
+
+
+def _publish_paced(pub: TelemetryPublisher, n: int, rate_hz: float) -> None:
+    """Message i: wheel speeds (even i) or IMU (odd i) with i in a field, at rate_hz."""
+
+    def send(i: int, t: float) -> None:
         if i % 2 == 0:
             pub.publish("measurement/wheel_speed", WheelSpeeds(t, float(i), 0.0, 0.0, 0.0))
         else:
             pub.publish("measurement/imu", Acceleration(t, float(i)))
+
+    _paced(n, rate_hz, send)
 
 
 def _lossless(tmp_path: Path, seconds: float) -> None:
@@ -188,13 +197,12 @@ def test_recorder_rotates_files_by_size(tmp_path: Path) -> None:
 
 def _publish_on_every_topic(pub: TelemetryPublisher, n: int, rate_hz: float) -> None:
     """Message i (wheel speeds with i in ``fl``) on each of the stack's topics, at rate_hz."""
-    start = time.perf_counter()
-    for i in range(n):
-        delay = start + i / rate_hz - time.perf_counter()
-        if delay > 0:
-            time.sleep(delay)
+
+    def send(i: int, t: float) -> None:
         for topic in TOPICS:
-            pub.publish(topic, WheelSpeeds(i / rate_hz, float(i), 0.0, 0.0, 0.0))
+            pub.publish(topic, WheelSpeeds(t, float(i), 0.0, 0.0, 0.0))
+
+    _paced(n, rate_hz, send)
 
 
 def test_a_recorder_joining_a_running_stack_records_every_topic_from_its_first_message(

@@ -31,6 +31,8 @@ from vehicle_stack.telemetry.schemas import key_expr
 from vehicle_stack.telemetry.zenoh_conf import free_tcp_endpoint, zenoh_config
 
 REPLAY = Path(__file__).resolve().parents[1] / "data" / "replay"
+# the shared data beside a checkout (real logs; read in place)
+SHARED_DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 PAPER_SIM = REPLAY / "paper-sim.log"
 HILLY = REPLAY / "hilly-drive.blf"
 DISTRIBUTIONS = (
@@ -165,3 +167,11 @@ def bare_recorder(out: Path) -> Iterator[Callable[[str], zenoh.Publisher]]:
         session.close()
         rec.send_signal(signal.SIGINT)
         rec.communicate(timeout=60)
+
+
+def max_state_diff(a: Sequence[tuple[Any, Any]], b: Sequence[tuple[Any, Any]]) -> float:
+    """The largest absolute difference of two runs' (x, P) per step (same length)."""
+    return max(
+        max(float(np.max(np.abs(xa - xb))), float(np.max(np.abs(pa - pb))))
+        for (xa, pa), (xb, pb) in zip(a, b, strict=True)
+    )

@@ -98,10 +98,7 @@ def main() -> None:
     paper = GradeMapEKF(gm, noise, 0.0, 0.0, False, False, False, gate=np.inf)
     t_stack, st_stack = stack_run(paper, a, v)
     t_ref, st_ref = filterpy_run(gm, noise, a, v)
-    diff = max(
-        max(float(np.max(np.abs(xs - xr))), float(np.max(np.abs(ps - pr))))
-        for (xs, ps), (xr, pr) in zip(st_stack, st_ref, strict=True)
-    )
+    diff = benchlib.max_state_diff(st_stack, st_ref)
     full = GradeMapEKF(gm, noise, 0.0, 0.0, True, True, True)
     t_full, _ = stack_run(full, a, v)
     d_stack, d_ref, d_full = (benchlib.dist_us(t) for t in (t_stack, t_ref, t_full))

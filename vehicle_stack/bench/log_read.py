@@ -25,14 +25,7 @@ from vehicle_stack.bench import benchlib
 from vehicle_stack.io.logs import read_log, write_log
 from vehicle_stack.io.readers import frame_fields
 
-GENESIS = (
-    Path(__file__).resolve().parents[3]
-    / "shared"
-    / "data"
-    / "canlogs-eldominio"
-    / "genesis"
-    / "autologgenesis.log"
-)
+GENESIS = benchlib.SHARED_DATA / "canlogs-eldominio" / "genesis" / "autologgenesis.log"
 FORMATS = {".log": "candump -L", ".asc": "ASC", ".blf": "BLF"}
 
 

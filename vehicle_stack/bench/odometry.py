@@ -76,10 +76,7 @@ def main() -> None:
     noise = OdometryNoise()
     t_stack, st_stack = stack_run(OdometryFilter(noise, 0.0), ds, v.tolist())
     t_ref, st_ref = filterpy_run(noise, ds)
-    diff = max(
-        max(float(np.max(np.abs(xs - xr))), float(np.max(np.abs(ps - pr))))
-        for (xs, ps), (xr, pr) in zip(st_stack, st_ref, strict=True)
-    )
+    diff = benchlib.max_state_diff(st_stack, st_ref)
     d_stack, d_ref = benchlib.dist_us(t_stack), benchlib.dist_us(t_ref)
     out: dict[str, Any] = {
         "figure": "odometry",
