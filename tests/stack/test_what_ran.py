@@ -110,3 +110,26 @@ def test_the_right_profile_counts_the_unknown_ids_without_doubting_itself() -> N
         "warning: 14,888 of 17,173 frames (87 %) have ids profile hyundai_kona does not read "
         "(unknown_id)"
     )
+
+
+def test_grade_fixes_off_is_velocity_integration_and_says_so(tmp_path: Path) -> None:
+    """``grade_fixes = "off"`` on a drive whose wheel speed does resolve the grade: no
+    fixes, map odometry's errors are velocity integration's, and one line says why."""
+    config = tmp_path / "off.toml"
+    config.write_text('[estimator]\ngrade_fixes = "off"\n')
+    run = run_cli(["replay", str(REPLAY_DIR / "paper-sim.log"), "--config", str(config), "--json"])
+    assert run.rc == 0
+    result = run.json()
+    assert result["ran"]["lines"] == [
+        'grade map not used: estimator.grade_fixes = "off"; velocity integration'
+    ]
+    assert result["estimation"]["updates"].get("position_fix", 0) == 0
+    assert result["ekf"]["rmse_m"] == pytest.approx(result["dead_reckoning"]["rmse_m"])
+
+
+def test_an_unknown_grade_fixes_value_is_refused(tmp_path: Path) -> None:
+    config = tmp_path / "bad.toml"
+    config.write_text('[estimator]\ngrade_fixes = "maybe"\n')
+    run = run_cli(["replay", str(REPLAY_DIR / "paper-sim.log"), "--config", str(config)])
+    assert run.rc == 2
+    assert "grade_fixes 'maybe' is not one of auto, on, off" in run.err

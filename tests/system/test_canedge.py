@@ -105,3 +105,26 @@ def test_the_drive_replays_with_every_frame_counted(
     assert ref["source"] == "bus" and ref["used"] > 500
     for block in ("ekf", "dead_reckoning"):
         assert r[block]["n"] > 500 and r[block]["rmse_m"] > 0
+
+
+def test_a_speed_that_cannot_resolve_the_grade_gives_velocity_integration_with_its_sigma(
+    folder: Path, grade_map: tuple[Path, dict], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """OBD-II speed at 2 Hz in 1 km/h steps: by default the map's grade is not used (the
+    line says why), the estimate is velocity integration and its 2-sigma band holds; with
+    ``grade_fixes = "on"`` the grade-profile fixes run, as they did before."""
+    gmap, _ = grade_map
+    args = ["replay", str(folder), "--profile", "canedge_obd", "--map", str(gmap)]
+    r = cli_json(capsys, *args, "--reference", "bus")
+    assert any(
+        line.startswith("grade map not used: wheel speed OBD2_ECU_RESPONSE at 2 Hz")
+        for line in r["ran"]["lines"]
+    )
+    assert r["estimation"]["updates"].get("position_fix", 0) == 0
+    assert r["ekf"]["rmse_m"] == pytest.approx(r["dead_reckoning"]["rmse_m"], rel=1e-6)
+    assert r["ekf"]["within_2sigma"] >= 0.9
+    on = tmp_path / "on.toml"
+    on.write_text('[estimator]\ngrade_fixes = "on"\n')
+    r_on = cli_json(capsys, *args, "--reference", "bus", "--config", str(on))
+    assert not any(line.startswith("grade map not used") for line in r_on["ran"]["lines"])
+    assert r_on["estimation"]["updates"].get("position_fix", 0) > 0

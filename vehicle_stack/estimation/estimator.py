@@ -76,8 +76,10 @@ class Estimator:
             )
         if self.grade_map is not None and cfg.kind == "map_odometry":
             self.filter = OdometryFilter(cfg.odometry, cfg.s0_m)
-        # map odometry has nothing but the matcher's fixes to correct it
-        uses_fixes = cfg.map_matching or cfg.kind == "map_odometry"
+        # map odometry has nothing but the matcher's fixes to correct it; without the map's
+        # grade (grade_fixes "off"), nothing at all: velocity integration with its sigma
+        self._uses_grade = cfg.grade_fixes != "off"
+        uses_fixes = self._uses_grade and (cfg.map_matching or cfg.kind == "map_odometry")
         if self.grade_map is not None and self.filter is not None and uses_fixes:
             self.matcher = GradeProfileMatcher(self.grade_map, cfg.matching)
             if cfg.start == "known":
@@ -191,7 +193,7 @@ class Estimator:
         if theta is None or not self._theta_due(t, filt.x[0]):
             return
         self._match(theta, v_m, self.meter.settled(t))
-        if self.config.theta_updates and self.located:
+        if self.config.theta_updates and self._uses_grade and self.located:
             inn = filt.update_theta(theta, self.meter.delay_s, self._theta_std)
             if inn is not None:
                 self.last_theta_innovation = inn

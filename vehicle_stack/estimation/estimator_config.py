@@ -13,6 +13,7 @@ from vehicle_stack.estimation.odometry_filter import OdometryNoise
 ESTIMATOR_KINDS = ("ekf", "map_odometry", "dead_reckoning")
 ESTIMATOR_STARTS = ("known", "global")
 ESTIMATOR_BACKENDS = ("numpy", "filterpy")
+GRADE_FIXES = ("auto", "on", "off")
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,11 @@ class EstimatorConfig:
     noise: EkfNoise = field(default_factory=EkfNoise)
     theta_updates: bool = True  # the paper's theta_m update of the EKF
     map_matching: bool = True  # position fixes from grade-profile matching
+    # whether the map's grade is used at all (grade-profile fixes, the EKF's theta_m
+    # update): "auto" turns it off when the profile's wheel speed cannot resolve the grade
+    # (its rate or its step is degraded: can/codec.py input_limits; an OBD-II speed at
+    # 2 Hz in 1 km/h steps), so map odometry is velocity integration with an honest sigma
+    grade_fixes: str = "auto"
     matching: MatchConfig = field(default_factory=MatchConfig)
     odometry: OdometryNoise = field(default_factory=OdometryNoise)
 
@@ -69,10 +75,16 @@ class EstimatorConfig:
             )
         if self.backend == "filterpy" and self.kind != "ekf":
             raise ValueError('backend = "filterpy" is the paper\'s EKF: it needs kind = "ekf"')
+        if self.grade_fixes not in GRADE_FIXES:
+            raise ValueError(
+                f"grade_fixes {self.grade_fixes!r} is not one of {', '.join(GRADE_FIXES)}"
+            )
         if self.start not in ESTIMATOR_STARTS:
             raise ValueError(f"start {self.start!r} is not one of {', '.join(ESTIMATOR_STARTS)}")
         if self.start == "global" and self.kind == "dead_reckoning":
             raise ValueError('start = "global" needs a map-aided kind (ekf or map_odometry)')
+        if self.start == "global" and self.grade_fixes == "off":
+            raise ValueError('start = "global" needs the map\'s grade: grade_fixes "on" or "auto"')
         if self.theta_every < 1 or self.gate_recovery < 1 or self.theta_window < 1:
             raise ValueError("theta_every, gate_recovery and theta_window must be >= 1")
         require_positive(

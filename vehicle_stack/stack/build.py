@@ -6,6 +6,7 @@ route and plan), ``load_reference`` the position reference of ``--reference``,
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -87,6 +88,33 @@ def load_reference(
     return Reference(options, config.reference, track, projection)
 
 
+#: ``input_limits`` flags under which the wheel speed does not resolve the road's grade
+GRADE_UNRESOLVED = ("wheel_speed_rate", "wheel_speed_step")
+
+
+def grade_unresolved(codec: Codec) -> list[str]:
+    """Why the profile's wheel speed cannot resolve the grade (empty: it can): its rate
+    below 10 Hz or its step above 0.1 m/s (``Codec.input_limits``). At 2 Hz in 1 km/h
+    steps d(speed)/dt jumps by 0.56 m/s^2 from one count, more than a 5 % grade's whole
+    effect on the accelerometer (docs/real-logs.md)."""
+    degraded = codec.input_limits()["degraded"]
+    assert isinstance(degraded, list)
+    return [flag for flag in GRADE_UNRESOLVED if flag in degraded]
+
+
+def resolve_grade_fixes(config: Config, codec: Codec) -> Config:
+    """``estimator.grade_fixes = "auto"`` made "on" or "off" for this profile: off where
+    its wheel speed cannot resolve the grade (``grade_unresolved``), so that the estimate
+    is velocity integration with a sigma that grows as it should, not a confidence these
+    sensors do not support. A global start needs the grade, and keeps it."""
+    est = config.estimator
+    if est.grade_fixes != "auto":
+        return config
+    off = bool(grade_unresolved(codec)) and est.start == "known"
+    estimator = dataclasses.replace(est, grade_fixes="off" if off else "on")
+    return dataclasses.replace(config, estimator=estimator)
+
+
 def build_pipeline(
     config: Config,
     inputs: StackInputs,
@@ -100,6 +128,7 @@ def build_pipeline(
     """The stack on these inputs (arguments as ``Pipeline``'s)."""
     if reference is not None:
         config = reference.configure(config)
+    config = resolve_grade_fixes(config, inputs.codec)
     refs = None
     if inputs.route is not None:
         refs = References(inputs.route, inputs.grade_map, inputs.plan)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from vehicle_stack.stack.build import grade_unresolved
 from vehicle_stack.stack.pipeline import Pipeline
 
 UNKNOWN_SHARE = 0.5  # warn when more than this share of the frames are unknown_id
@@ -28,7 +29,28 @@ def before_run(pipeline: Pipeline) -> list[str]:
     if est.grade_map is None and pipeline.config.estimator.kind != "dead_reckoning":
         kind = pipeline.config.estimator.kind
         lines.append(f"no grade map: dead reckoning only (the {kind} estimator needs --map)")
+    elif est.map_aided and pipeline.config.estimator.grade_fixes == "off":
+        lines.append(_grade_off_line(pipeline))
     return lines
+
+
+def _grade_off_line(pipeline: Pipeline) -> str:
+    """Why the map's grade is not used: the profile's wheel speed, or the config."""
+    codec = pipeline.codec
+    why = grade_unresolved(codec)
+    if not why:
+        return 'grade map not used: estimator.grade_fixes = "off"; velocity integration'
+    limits = codec.input_limits()
+    rate = limits["wheel_speed_rate_hz"]
+    step = limits["wheel_speed_step_mps"]
+    assert isinstance(step, float)
+    rate_text = f"{rate:g} Hz" if isinstance(rate, float) else "an unknown rate"
+    return (
+        f"grade map not used: wheel speed {codec.profile.wheel_speeds.message} at "
+        f"{rate_text} in {step:.2f} m/s steps does not resolve the grade "
+        f"({', '.join(why)}); velocity integration with its sigma "
+        '(estimator.grade_fixes = "on" uses it anyway)'
+    )
 
 
 def _never_used(pipeline: Pipeline, what: str, message: str) -> str | None:
