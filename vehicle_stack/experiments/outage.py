@@ -48,6 +48,7 @@ CONFIG = EstimatorConfig(matching=MatchConfig(grow=True))
 class Track:
     """The estimates at each wheel-speed sample of the outage."""
 
+    t: Array  # the sample's time (the truth's clock)
     d_true: Array  # true distance from s0
     err: Array  # map-aided position error
     sd: Array  # its reported std
@@ -77,6 +78,15 @@ def run_seed(
     truth = drive(sc)
     t0 = float(np.interp(s0, truth.s, truth.t))
     t_end = float(np.interp(s0 + length_m, truth.s, truth.t))
+    track, est = estimate_on(sc, truth, config, s0, t0, t_end)
+    return sc, track, est
+
+
+def estimate_on(
+    sc: Scenario, truth: Truth, config: EstimatorConfig, s0: float, t0: float, t_end: float
+) -> tuple[Track, Estimator]:
+    """The scenario's sensors fed, decoded, to the stack's Estimator started at the known
+    s0 at t0, until t_end; the estimates at each wheel-speed sample."""
     t_imu, a, t_wheel, v_m = sensor_streams(sc, truth)
     est = Estimator(
         dataclasses.replace(config, s0_m=s0),
@@ -101,14 +111,16 @@ def run_seed(
         s_out.append(e.s_m)
         var_out.append(e.p_ss)
         vi_out.append(est.dead_reckoning.s_m)
-    s_true = np.interp(np.asarray(t_out), truth.t, truth.s)
+    t_arr = np.asarray(t_out)
+    s_true = np.interp(t_arr, truth.t, truth.s)
     track = Track(
+        t_arr,
         s_true - s0,
         np.asarray(s_out) - s_true,
         np.sqrt(np.maximum(np.asarray(var_out), 0.0)),
         np.asarray(vi_out) - s_true,
     )
-    return sc, track, est
+    return track, est
 
 
 def metrics(track: Track) -> dict[str, float]:
