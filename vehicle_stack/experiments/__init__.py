@@ -38,6 +38,11 @@ EXPERIMENTS: dict[str, Experiment] = {
     "global-start": Experiment(
         "global_start", "no position known: whole-map match, distance to lock and to < 5 m"
     ),
+    "bound": Experiment(
+        "bound",
+        "RMSE against the PCRLB of position: efficiency of each estimator, sigma / bound",
+        seeds=True,
+    ),
     "outage": Experiment(
         "outage",
         "GPS lost at a known position: map-aided vs velocity integration, 1-3 km",

@@ -41,6 +41,7 @@ from vehicle_stack.estimation.bound import (
 from vehicle_stack.estimation.ekf import EkfNoise, GradeMapEKF
 from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.experiments import output_and_runs
+from vehicle_stack.experiments.estimators import EXACT_MAP, PAPER_EKF
 from vehicle_stack.experiments.outage import CONFIG as OUTAGE_CONFIG
 from vehicle_stack.experiments.outage import Track, estimate_on
 from vehicle_stack.io.progress import runs_progress
@@ -73,7 +74,12 @@ PRIORS = {
         bias_std_mps2=math.sqrt((0.01 + 0.04 + 0.16) / 3.0),  # +-U(0.1, 0.4)
     ),
 }
-PAPER_EKF = EstimatorConfig(kind="ekf", map_matching=False)
+# map odometry as the other experiments run it: told the map is exact on paper-sim
+# (experiment paper-localization), the window growing from s0 in the outage
+CONFIGS = {"paper-sim": EXACT_MAP, "outage": OUTAGE_CONFIG}
+WIDE_SCALE_STD = 0.01  # a scale prior that does not know the scenario's nominal tire error
+DBC_WHEEL_QUANTUM = 0.01  # m/s, VS_WHEEL_SPEEDS (dbc/vehicle_stack.dbc)
+DBC_ACCEL_QUANTUM = 0.001  # m/s^2, VS_IMU ACCEL_LONG
 MC_SEEDS = 200
 MC_DURATION_S = 60.0
 
@@ -92,21 +98,32 @@ def survey_map_error(road_key: str, seeds: int = 8) -> MapError:
     return grade_error_statistics(5.0, np.asarray(errors))
 
 
-def bound_model(sc: Scenario, exact_map: bool = False, bias_known: bool = False) -> BoundModel:
+def bound_model(
+    sc: Scenario,
+    exact_map: bool = False,
+    bias_known: bool = False,
+    scale_std: float | None = None,
+    bus: bool = False,
+) -> BoundModel:
     """The scenario's true model: its sensors as drawn, the start distributions it draws
-    from, its map's error (none where the map is the road, or with ``exact_map``)."""
+    from, its map's error (none where the map is the road, or with ``exact_map``). The
+    parts of the gap: ``bias_known``, a scale prior of ``scale_std``. ``bus``: the
+    signals as decoded from the stack's bus, quantized by its DBC as well (replay)."""
     m = sc.sensors
+    q_a, q_w = (DBC_ACCEL_QUANTUM, DBC_WHEEL_QUANTUM) if bus else (0.0, 0.0)
     sensors = Sensors(
         m.accel_noise_std_mps2,
         m.wheel_noise_std_mps,
         m.imu_rate_hz,
         m.wheel_rate_hz,
-        m.accel_quantum_mps2,
-        m.wheel_quantum_mps,
+        math.hypot(m.accel_quantum_mps2, q_a),  # two roundings: their variances add
+        math.hypot(m.wheel_quantum_mps, q_w),
     )
     priors = PRIORS[sc.name]
     if bias_known:
         priors = dataclasses.replace(priors, bias_std_mps2=0.0, bias_rate_std_mps3=0.0)
+    if scale_std is not None:
+        priors = dataclasses.replace(priors, eps_std=scale_std)
     exact = exact_map or sc.prior_map is sc.road
     map_error = MapError() if exact else survey_map_error(sc.name)
     return BoundModel(sensors, priors, map_error)
@@ -128,6 +145,14 @@ def bound_along(sc: Scenario, truth: Truth, model: BoundModel, t0: float) -> tup
     slope = np.asarray(sc.road.dgrade_ds_at(s), dtype=float)
     eps = float(np.mean(m.tire_radius_error))
     return t, trajectory_bound(t, s, v, slope, eps, wheel, model)
+
+
+def replay_bound_rmse(sc: Scenario, truth: Truth) -> float:
+    """The bound's RMS over a replay's evaluation: at the reference unit's samples, the
+    signals as decoded from the stack's bus (``bound_model(bus=True)``)."""
+    t_b, sigma = bound_along(sc, truth, bound_model(sc, bus=True), float(truth.t[0]))
+    idx = np.arange(0, truth.t.size, steps_per_sample(sc.sensors.ref_rate_hz))
+    return math.sqrt(float(np.mean(np.interp(truth.t[idx], t_b, sigma) ** 2)))
 
 
 def _rms(x: Array) -> float:
@@ -165,7 +190,7 @@ def run_seed(name: str, seed: int) -> dict[str, Any]:
     sc = build_scenario(name, seed)
     truth = drive(sc)
     s0, t0, t_end = _span(sc, truth)
-    default = OUTAGE_CONFIG if name == "outage" else EstimatorConfig()
+    default = CONFIGS.get(name, EstimatorConfig())
     ours, _ = estimate_on(sc, truth, default, s0, t0, t_end)
     paper, _ = estimate_on(sc, truth, PAPER_EKF, s0, t0, t_end)
     t_b, sigma = bound_along(sc, truth, bound_model(sc), t0)
@@ -179,6 +204,7 @@ def run_seed(name: str, seed: int) -> dict[str, Any]:
     for key, model in (
         ("bound_exact_map_m", bound_model(sc, exact_map=True)),
         ("bound_bias_known_m", bound_model(sc, bias_known=True)),
+        ("bound_wide_scale_prior_m", bound_model(sc, scale_std=WIDE_SCALE_STD)),
     ):
         t_x, sig_x = bound_along(sc, truth, model, t0)
         row[key] = math.sqrt(float(np.mean(np.interp(ours.t, t_x, sig_x) ** 2)))
@@ -197,8 +223,8 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         rs = [r for r in rows if r["scenario"] == name]
         block: dict[str, Any] = {"seeds": [r["seed"] for r in rs]}
         block["mean_bound_rmse_m"] = float(np.mean([r["map_odometry"]["bound_rmse_m"] for r in rs]))
-        block["mean_bound_exact_map_m"] = float(np.mean([r["bound_exact_map_m"] for r in rs]))
-        block["mean_bound_bias_known_m"] = float(np.mean([r["bound_bias_known_m"] for r in rs]))
+        for part in ("exact_map", "bias_known", "wide_scale_prior"):
+            block[f"mean_bound_{part}_m"] = float(np.mean([r[f"bound_{part}_m"] for r in rs]))
         for est in ESTIMATORS:
             block[f"mean_rmse_{est}_m"] = float(np.mean([r[est]["rmse_m"] for r in rs]))
             block[f"mean_efficiency_{est}"] = float(np.mean([r[est]["efficiency"] for r in rs]))
@@ -331,6 +357,7 @@ def run(out_dir: Path, runs: int | None, seeds: list[int] | None = None) -> dict
         "sigma_band": list(SIGMA_BAND),
         "rows": rows,
         "scenarios": summarize(rows),
+        "monte_carlo": monte_carlo(),
     }
 
 
@@ -338,7 +365,7 @@ def render(result: dict[str, Any]) -> str:
     lines = [
         "Position RMSE / the PCRLB (efficiency; 1 is the best possible), per scenario",
         f"{'scenario':>12} {'seed':>4} {'bound m':>8} {'map odo':>8} {'paper EKF':>9} "
-        f"{'VI':>8} {'sig/bnd':>8} {'exact map':>9} {'bias known':>10}",
+        f"{'VI':>8} {'sig/bnd':>8} {'exact map':>9} {'bias known':>10} {'eps 1 %':>8}",
     ]
     for r in result["rows"]:
         lines.append(
@@ -346,7 +373,7 @@ def render(result: dict[str, Any]) -> str:
             f"{r['map_odometry']['efficiency']:>8.2f} {r['paper_ekf']['efficiency']:>9.2f} "
             f"{r['velocity_integration']['efficiency']:>8.2f} "
             f"{r['map_odometry']['sigma_ratio']:>8.2f} {r['bound_exact_map_m']:>9.2f} "
-            f"{r['bound_bias_known_m']:>10.2f}"
+            f"{r['bound_bias_known_m']:>10.2f} {r['bound_wide_scale_prior_m']:>8.2f}"
         )
     for name, b in result["scenarios"].items():
         lines.append(
@@ -357,4 +384,9 @@ def render(result: dict[str, Any]) -> str:
             f"{result['target_efficiency']}x: {b['map_odometry_above_target'] or 'none'}; "
             f"sigma below the bound: {b['sigma_below_bound_map_odometry'] or 'none'}"
         )
+    mc = result["monte_carlo"]
+    lines.append(
+        f"Monte Carlo ({mc['seeds']} seeds, {mc['duration_s']:.0f} s of paper-sim): MSE of "
+        f"the model-consistent filter / bound = {mc['ratio']:.3f}"
+    )
     return "\n".join(lines)

@@ -18,11 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from vehicle_stack.config import Config
-from vehicle_stack.estimation.estimator_config import EstimatorConfig
-from vehicle_stack.estimation.map_matching import MatchConfig
 from vehicle_stack.experiments import output_and_runs
+from vehicle_stack.experiments.bound import replay_bound_rmse
+from vehicle_stack.experiments.estimators import EXACT_MAP, PAPER_EKF
 from vehicle_stack.io.progress import runs_progress
 from vehicle_stack.sim.export import simulate_to_log
+from vehicle_stack.sim.run import drive
+from vehicle_stack.sim.scenarios import build_scenario
 from vehicle_stack.stack.replay import resolve_inputs, run_replay
 
 NAME = "paper-localization"
@@ -31,9 +33,8 @@ PAPER_MEAN = {"rmse_vi_m": 0.83, "rmse_ekf_m": 0.14}
 
 def run(out_dir: Path, runs: int | None) -> dict[str, Any]:
     out_dir, n = output_and_runs(out_dir, NAME, runs, 10)
-    exact_map = MatchConfig(map_grade_std=0.0, detrend=False)
-    default = Config(estimator=EstimatorConfig(matching=exact_map))
-    paper = Config(estimator=EstimatorConfig(kind="ekf", map_matching=False))
+    default = Config(estimator=EXACT_MAP)
+    paper = Config(estimator=PAPER_EKF)
     rows = []
     bar, _ = runs_progress(f"experiment {NAME}", n)
     with bar:
@@ -45,16 +46,26 @@ def run(out_dir: Path, runs: int | None) -> dict[str, Any]:
             bar.update_to(seed - 1 + 2 / 3)
             theirs = run_replay(resolve_inputs(log, paper), paper)
             bar.update_to(seed)
-            rows.append(
-                {
-                    "run": seed,
-                    "rmse_vi_m": ours["dead_reckoning"]["rmse_m"],
-                    "rmse_ekf_m": ours["ekf"]["rmse_m"],
-                    "rmse_paper_ekf_m": theirs["ekf"]["rmse_m"],
-                    "final_vi_m": ours["dead_reckoning"]["final_error_m"],
-                    "final_ekf_m": ours["ekf"]["final_error_m"],
-                }
-            )
+            sc = build_scenario("paper-sim", seed)
+            bound = replay_bound_rmse(sc, drive(sc))
+            row: dict[str, Any] = {
+                "run": seed,
+                "rmse_vi_m": ours["dead_reckoning"]["rmse_m"],
+                "rmse_ekf_m": ours["ekf"]["rmse_m"],
+                "rmse_paper_ekf_m": theirs["ekf"]["rmse_m"],
+                "final_vi_m": ours["dead_reckoning"]["final_error_m"],
+                "final_ekf_m": ours["ekf"]["final_error_m"],
+                "bound_rmse_m": bound,
+            }
+            row["efficiency"] = {
+                name: row[key] / bound
+                for name, key in (
+                    ("velocity_integration", "rmse_vi_m"),
+                    ("map_odometry", "rmse_ekf_m"),
+                    ("paper_ekf", "rmse_paper_ekf_m"),
+                )
+            }
+            rows.append(row)
 
     def mean(key: str) -> float:
         return sum(r[key] for r in rows) / len(rows)
@@ -67,6 +78,11 @@ def run(out_dir: Path, runs: int | None) -> dict[str, Any]:
         "mean_rmse_vi_m": mean("rmse_vi_m"),
         "mean_rmse_ekf_m": mean("rmse_ekf_m"),
         "mean_rmse_paper_ekf_m": mean("rmse_paper_ekf_m"),
+        "mean_bound_rmse_m": mean("bound_rmse_m"),
+        "mean_efficiency": {
+            name: sum(r["efficiency"][name] for r in rows) / len(rows)
+            for name in rows[0]["efficiency"]
+        },
         "paper": PAPER_MEAN,
         "logs": str(out_dir),
     }
