@@ -13,6 +13,14 @@ error statistics), and per estimator
 - ``sigma_ratio``: the estimator's reported sigma (RMS) / the bound's; below 1 the
   estimator claims more than the signals hold (a bug: ``sigma_below_bound``).
 
+The bound is a bound on the mean squared error over the scenario's draws (scale error,
+bias, noise, map error), so one seed's RMSE may be below it; per scenario the figure to
+judge is ``efficiency_<estimator>``: the RMS of the seeds' RMSE over the RMS of their
+bounds (``pooled_*``). The gap's parts: the bound with the exact map, the bias known, a
+1 % scale prior (an estimator that does not know the scenario's nominal tire error), and
+map odometry given the true road as its map (``map_odometry_true_map``, against the
+exact map's bound).
+
 ``monte_carlo``: the bound's own check, 200 seeds of a short paper-sim drive through the
 model-consistent filter (the stack's EKF with the bound's states and noise).
 """
@@ -201,10 +209,21 @@ def run_seed(name: str, seed: int) -> dict[str, Any]:
         "paper_ekf": _scores(paper, t_b, sigma, paper.err, paper.sd),
         "velocity_integration": _scores(ours, t_b, sigma, ours.err_vi, None),
     }
+    if sc.prior_map is not sc.road:  # map odometry given the true road as its map,
+        # against the exact map's bound
+        told = dataclasses.replace(default, matching=EXACT_MAP.matching)
+        on_road = dataclasses.replace(sc, prior_map=sc.road)
+        exact, _ = estimate_on(on_road, truth, told, s0, t0, t_end)
+        t_x, sig_x = bound_along(sc, truth, bound_model(sc, exact_map=True), t0)
+        row["map_odometry_true_map"] = _scores(exact, t_x, sig_x, exact.err, exact.sd)
     for key, model in (
         ("bound_exact_map_m", bound_model(sc, exact_map=True)),
         ("bound_bias_known_m", bound_model(sc, bias_known=True)),
         ("bound_wide_scale_prior_m", bound_model(sc, scale_std=WIDE_SCALE_STD)),
+        (
+            "bound_exact_map_wide_scale_prior_m",
+            bound_model(sc, exact_map=True, scale_std=WIDE_SCALE_STD),
+        ),
     ):
         t_x, sig_x = bound_along(sc, truth, model, t0)
         row[key] = math.sqrt(float(np.mean(np.interp(ours.t, t_x, sig_x) ** 2)))
@@ -212,6 +231,11 @@ def run_seed(name: str, seed: int) -> dict[str, Any]:
 
 
 ESTIMATORS = ("map_odometry", "paper_ekf", "velocity_integration")
+BOUND_PARTS = ("exact_map", "bias_known", "wide_scale_prior", "exact_map_wide_scale_prior")
+
+
+def _pooled(values: list[float]) -> float:
+    return math.sqrt(float(np.mean(np.square(values))))
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -223,11 +247,20 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         rs = [r for r in rows if r["scenario"] == name]
         block: dict[str, Any] = {"seeds": [r["seed"] for r in rs]}
         block["mean_bound_rmse_m"] = float(np.mean([r["map_odometry"]["bound_rmse_m"] for r in rs]))
-        for part in ("exact_map", "bias_known", "wide_scale_prior"):
+        for part in BOUND_PARTS:
             block[f"mean_bound_{part}_m"] = float(np.mean([r[f"bound_{part}_m"] for r in rs]))
-        for est in ESTIMATORS:
+        block["pooled_bound_rmse_m"] = _pooled([r["map_odometry"]["bound_rmse_m"] for r in rs])
+        for part in BOUND_PARTS:
+            block[f"pooled_bound_{part}_m"] = _pooled([r[f"bound_{part}_m"] for r in rs])
+        for est in (*ESTIMATORS, "map_odometry_true_map"):
+            if est not in rs[0]:
+                continue
             block[f"mean_rmse_{est}_m"] = float(np.mean([r[est]["rmse_m"] for r in rs]))
             block[f"mean_efficiency_{est}"] = float(np.mean([r[est]["efficiency"] for r in rs]))
+            block[f"pooled_rmse_{est}_m"] = _pooled([r[est]["rmse_m"] for r in rs])
+            block[f"efficiency_{est}"] = block[f"pooled_rmse_{est}_m"] / _pooled(
+                [r[est]["bound_rmse_m"] for r in rs]
+            )
         block["map_odometry_above_target"] = [
             r["seed"] for r in rs if r["map_odometry"]["efficiency"] > EFFICIENT
         ]
@@ -377,10 +410,10 @@ def render(result: dict[str, Any]) -> str:
         )
     for name, b in result["scenarios"].items():
         lines.append(
-            f"{name}: bound {b['mean_bound_rmse_m']:.2f} m, efficiency map odometry "
-            f"{b['mean_efficiency_map_odometry']:.2f}, paper EKF "
-            f"{b['mean_efficiency_paper_ekf']:.2f}, VI "
-            f"{b['mean_efficiency_velocity_integration']:.2f}; above "
+            f"{name}: bound {b['pooled_bound_rmse_m']:.2f} m (RMS), efficiency map odometry "
+            f"{b['efficiency_map_odometry']:.2f}, paper EKF "
+            f"{b['efficiency_paper_ekf']:.2f}, VI "
+            f"{b['efficiency_velocity_integration']:.2f}; above "
             f"{result['target_efficiency']}x: {b['map_odometry_above_target'] or 'none'}; "
             f"sigma below the bound: {b['sigma_below_bound_map_odometry'] or 'none'}"
         )
