@@ -114,6 +114,9 @@ class MapError:
 
 @dataclass(frozen=True)
 class BoundModel:
+    """The true model the bound is for: the sensors, the start distributions and the
+    map's error; the states in the problem follow from them (``layout``)."""
+
     sensors: Sensors
     priors: Priors
     map_error: MapError = MapError()
