@@ -39,8 +39,14 @@ def plot_assessment(path: Path, a: Assessment, s_m: Any, grade: Any, title: str)
     ax_g.set_title("the route's grade", fontsize=10)
     ax_s.step(x, sig, where="post", color="tab:blue", lw=1.2, label="bound, map as stated")
     ax_s.step(x, sig_exact, where="post", color="tab:green", lw=0.9, ls="--", label="exact map")
+    vi = float(a.sigma_vi_m[k])
+    ax_s.axhline(vi, color="tab:red", lw=1.0, ls=":", label="velocity integration")
     ax_s.axhline(
-        float(a.sigma_vi_m[k]), color="tab:red", lw=1.0, ls=":", label="velocity integration"
+        NO_HELP_RATIO * vi,
+        color="tab:red",
+        lw=0.6,
+        alpha=0.5,
+        label=f"{NO_HELP_RATIO:g}x: avoid above",
     )
     ax_s.set_yscale("log")
     ax_s.set_xlabel("position where the GPS is lost [km]")

@@ -6,9 +6,8 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 from vehicle_stack.commands._options import add_json, nonneg_float, positive_float
 
@@ -267,10 +266,11 @@ def _bound_model(sensors: str | None) -> tuple[dict[str, Any], Any]:
     """The car as the bound sees it: a profile (name or .toml) with the default config,
     or a config .toml with its profile (``auto``: the stack's own bus). Returns what was
     used (for the JSON) and the BoundModel (estimation/assess.py model_from_config)."""
-    from vehicle_stack.can.codec import Codec
+    import dataclasses
+
     from vehicle_stack.can.profile import load_profile
+    from vehicle_stack.can.sensor_spec import sensor_spec
     from vehicle_stack.config import AUTO_PROFILE, LIVE_PROFILE, Config, load_config
-    from vehicle_stack.errors import InputError
     from vehicle_stack.estimation.assess import model_from_config
     from vehicle_stack.io.tomlconf import read_toml
 
@@ -280,35 +280,14 @@ def _bound_model(sensors: str | None) -> tuple[dict[str, Any], Any]:
         config_path = name
         config = load_config(Path(name))
         name = LIVE_PROFILE if config.profile == AUTO_PROFILE else config.profile
-    profile = load_profile(name)
-    codec = Codec(profile)
-    limits = codec.input_limits()
-    wheel_rate = limits["wheel_speed_rate_hz"]
-    imu_rate = codec.rate_hz(profile.acceleration.message, math.nan)
-    if not isinstance(wheel_rate, float) or not imu_rate > 0.0:
-        raise InputError(
-            f"profile {profile.name}: no rate for its wheel speeds or acceleration (give "
-            "rate_hz under [messages.NAME] or a cycle time in the DBC)"
-        )
-    ws = profile.wheel_speeds
-    n_wheels = len({ws.fl, ws.fr, ws.rl, ws.rr})  # one OBD speed for four: one signal
-    accel_step = cast(float, limits["accel_step_mps2"])
-    wheel_step = cast(float, limits["wheel_speed_step_mps"])
+    spec = sensor_spec(load_profile(name))
     est = config.estimator
-    model = model_from_config(est, imu_rate, wheel_rate, accel_step, wheel_step, n_wheels)
-    used = {
-        "profile": profile.name,
+    used = dataclasses.asdict(spec) | {
         "config": config_path,
-        "wheel_rate_hz": wheel_rate,
-        "imu_rate_hz": imu_rate,
-        "wheel_step_mps": wheel_step,
-        "accel_step_mps2": accel_step,
-        "wheel_signals": n_wheels,
         "accel_std_mps2": est.initial_accel_std_mps2,
         "wheel_std_mps": est.initial_wheel_std_mps,
-        "degraded": limits["degraded"],
     }
-    return used, model
+    return used, model_from_config(est, spec)
 
 
 def _floats(values: Any) -> list[float | None]:

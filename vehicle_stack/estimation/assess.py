@@ -54,6 +54,19 @@ START_SPEED_STD_MPS = 30.0
 
 
 @dataclass(frozen=True)
+class SensorSpec:
+    """A car's inputs as its bus gives them (``can/sensor_spec.py`` reads a profile)."""
+
+    profile: str
+    wheel_rate_hz: float
+    imu_rate_hz: float
+    wheel_step_mps: float  # one raw count of a wheel speed
+    accel_step_mps2: float  # one raw count of the acceleration
+    wheel_signals: int  # distinct wheel-speed signals (OBD-II: one speed for all four)
+    degraded: tuple[str, ...]  # Codec.input_limits' shortfalls
+
+
+@dataclass(frozen=True)
 class Stretch:
     """One stretch: where it starts, its grade, the bounds after each outage length from
     its start (NaN past the route's end) and whether the map helps there."""
@@ -77,20 +90,13 @@ class Assessment:
     stretches: list[Stretch]
 
 
-def model_from_config(
-    est: EstimatorConfig,
-    imu_rate_hz: float,
-    wheel_rate_hz: float,
-    accel_quantum_mps2: float,
-    wheel_quantum_mps: float,
-    n_wheels: int,
-) -> BoundModel:
+def model_from_config(est: EstimatorConfig, spec: SensorSpec) -> BoundModel:
     """The bound's model from the stack's config and the car's bus.
 
     - noise: ``[estimator] initial_accel_std_mps2`` and ``initial_wheel_std_mps`` (the
       white noise the estimator starts from; the wheel figure is that of the mean wheel
-      speed v_m it learns, so each of the ``n_wheels`` separately quantized signals gets
-      it times sqrt(n)); rates and resolutions from the profile's DBC;
+      speed v_m it learns, so each of the n separately quantized wheel signals gets it
+      times sqrt(n)); rates and resolutions from the profile's DBC (``spec``);
     - priors and the map error: ``[estimator.noise]``, the one section that states a
       prior for every state of the bound (``initial_s_std_m``, ``initial_eps_std``,
       ``initial_bias_std_mps2``, ``initial_bias_rate_std_mps3``) and the map's error as
@@ -105,12 +111,12 @@ def model_from_config(
     nz = est.noise
     sensors = Sensors(
         accel_std_mps2=est.initial_accel_std_mps2,
-        wheel_std_mps=est.initial_wheel_std_mps * math.sqrt(n_wheels),
-        imu_rate_hz=imu_rate_hz,
-        wheel_rate_hz=wheel_rate_hz,
-        accel_quantum_mps2=accel_quantum_mps2,
-        wheel_quantum_mps=wheel_quantum_mps,
-        n_wheels=n_wheels,
+        wheel_std_mps=est.initial_wheel_std_mps * math.sqrt(spec.wheel_signals),
+        imu_rate_hz=spec.imu_rate_hz,
+        wheel_rate_hz=spec.wheel_rate_hz,
+        accel_quantum_mps2=spec.accel_step_mps2,
+        wheel_quantum_mps=spec.wheel_step_mps,
+        n_wheels=spec.wheel_signals,
     )
     priors = Priors(
         s_std_m=nz.initial_s_std_m,

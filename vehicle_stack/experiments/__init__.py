@@ -43,6 +43,11 @@ EXPERIMENTS: dict[str, Experiment] = {
         "RMSE against the PCRLB of position: efficiency of each estimator, sigma / bound",
         seeds=True,
     ),
+    "map-assess": Experiment(
+        "map_assess",
+        "map assess's predicted sigma after 1 km against 20 simulated outages' RMSE",
+        seeds=True,
+    ),
     "outage": Experiment(
         "outage",
         "GPS lost at a known position: map-aided vs velocity integration, 1-3 km",
