@@ -19,6 +19,8 @@ integration run 1 km. Compared, over the seeds:
 - ``trajectory_bound_m``: the bound along each seed's true trajectory with its sensors as
   drawn (experiments/bound.py ``bound_along``): the prediction's own gap, nominal against
   actual (the speed profile and stops, this seed's noise and car);
+- ``trajectory_bound_family_m``: the same drives with map assess's model of the family:
+  between the two, the drive against the nominal one, then the seed's own sensors;
 - ``rmse_m``: the map-aided estimator's RMS error at 1 km, ``rmse_vi_m`` velocity
   integration's, ``predicted_vi_m`` map assess's velocity-integration sigma.
 
@@ -106,6 +108,7 @@ def run_one(seed: int, family: BoundModel, defaults: BoundModel) -> dict[str, An
     track, _ = estimate_on(sc, truth, OUTAGE_CONFIG, s0, float(t0), float(t_end))
     k = min(int(np.searchsorted(track.d_true, LENGTH_M)), track.d_true.size - 1)
     t_b, sigma = bound_along(sc, truth, bound_model(sc), float(t0))
+    t_f, sigma_f = bound_along(sc, truth, family, float(t0))
     speed_kmh = 3.6 * LENGTH_M / float(t1 - t0)
     return {
         "seed": seed,
@@ -117,6 +120,7 @@ def run_one(seed: int, family: BoundModel, defaults: BoundModel) -> dict[str, An
         "predicted_at_drive_speed_m": predicted(sc.road, family, s0, speed_kmh=speed_kmh),
         "predicted_vi_m": predicted(sc.road, family, s0, flat=True),
         "trajectory_bound_m": float(np.interp(t1, t_b, sigma)),
+        "trajectory_bound_family_m": float(np.interp(t1, t_f, sigma_f)),
         "mean_speed_kmh": speed_kmh,
     }
 
@@ -146,6 +150,7 @@ def run(out_dir: Path, runs: int | None, seeds: list[int] | None = None) -> dict
         ("predicted_at_drive_speed_m", "predicted_at_drive_speed_m"),
         ("predicted_vi_m", "predicted_vi_m"),
         ("trajectory_bound_m", "trajectory_bound_m"),
+        ("trajectory_bound_family_m", "trajectory_bound_family_m"),
     ):
         out[key] = _rms([r[col] for r in rows])
     out["ratio_predicted_to_rmse"] = out["predicted_m"] / out["rmse_m"]
@@ -178,7 +183,8 @@ def render(result: dict[str, Any]) -> str:
         f"({result['ratio_predicted_to_rmse']:.2f}x; defaults "
         f"{result['predicted_defaults_m']:.2f} m, at the drives' speeds "
         f"{result['predicted_at_drive_speed_m']:.2f} m), bound along the true drives "
-        f"{result['trajectory_bound_m']:.2f} m; velocity integration {result['rmse_vi_m']:.2f} m, "
+        f"{result['trajectory_bound_family_m']:.2f} m (the seeds' own sensors "
+        f"{result['trajectory_bound_m']:.2f} m); velocity integration {result['rmse_vi_m']:.2f} m, "
         f"predicted {result['predicted_vi_m']:.2f} m"
     )
     return "\n".join(lines)
