@@ -13,6 +13,8 @@ from vehicle_stack.commands._options import add_json, nonneg_float, positive_flo
 
 if TYPE_CHECKING:
     from vehicle_stack.commands import Subparsers
+    from vehicle_stack.estimation.bound import BoundModel
+    from vehicle_stack.maps.grade_map import FloatArray
 
 
 def add_parser(subparsers: Subparsers) -> None:
@@ -240,7 +242,7 @@ def run_assess(args: argparse.Namespace) -> dict[str, Any] | None:
     return None
 
 
-def _grade_profile(name: str) -> tuple[Any, Any]:
+def _grade_profile(name: str) -> tuple[FloatArray, FloatArray]:
     """(s_m, grade) of a grade map CSV, or of a route's grade column (a route CSV, or the
     name of a bundled route)."""
     from vehicle_stack.errors import InputError
@@ -262,7 +264,7 @@ def _grade_profile(name: str) -> tuple[Any, Any]:
     return gm.s_m, gm.grade
 
 
-def _bound_model(sensors: str | None) -> tuple[dict[str, Any], Any]:
+def _bound_model(sensors: str | None) -> tuple[dict[str, Any], BoundModel]:
     """The car as the bound sees it: a profile (name or .toml) with the default config,
     or a config .toml with its profile (``auto``: the stack's own bus). Returns what was
     used (for the JSON) and the BoundModel (estimation/assess.py model_from_config)."""
