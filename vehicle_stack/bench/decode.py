@@ -1,7 +1,8 @@
 """Benchmark: CAN decoding, the live path and the batch decoder, against cantools.
 
-- live: what ``Pipeline.process`` does per frame before the estimator, ``Codec.lookup``
-  + ``Codec.decode`` (shift-and-mask decode, CRC-8 check, counter and validity signals),
+- live: what ``Pipeline.process`` does per frame before the estimator,
+  ``Codec.receive(frame, checks)`` (frame kind, id and length, decode, CRC-8, validity
+  signals, the counter check against ``RxChecks``: one generated function per message),
   on every frame of the paper-sim drive; baseline in the same repeats: cantools
   ``db.decode_message(id, data)`` (values only, no checks). Also the bare decode
   (``bit_layout.decode_frame``) against ``Message.decode``. Median and p99 of the time
@@ -26,6 +27,7 @@ from vehicle_stack.can.bit_layout import decode_frame
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.can.dbc_loader import load_dbc
 from vehicle_stack.can.profile import load_profile
+from vehicle_stack.can.rx_checks import RxChecks
 from vehicle_stack.io.logs import read_log
 
 
@@ -41,12 +43,15 @@ def per_frame_s(fn: Callable[[], None], n: int, repeats: int) -> list[float]:
 def live(codec: Codec, frames: list[Any], repeats: int) -> dict[str, Any]:
     db = load_dbc(codec.profile.dbc_paths()[0])
     rxs = [codec.lookup(f) for f in frames]
-    for f, rx in zip(frames, rxs, strict=True):  # the fast path gives cantools' values
-        assert codec.decode(rx, f.data) == db.decode_message(f.arbitration_id, f.data)
+    checks = RxChecks()
+    for f in frames:  # the live path accepts every frame, with cantools' values
+        _, values = codec.receive(f, checks)
+        assert values == db.decode_message(f.arbitration_id, f.data)
 
     def stack() -> None:
-        for f in frames:
-            codec.decode(codec.lookup(f), f.data)
+        checks = RxChecks()
+        for f in frames:  # as Pipeline._process
+            codec.receive(f, checks)
 
     def cantools() -> None:
         for f in frames:

@@ -9,7 +9,7 @@ checked against real frames in the tests.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 ChecksumFn = Callable[[int, bytes, bytes, bytes], int]
 
@@ -39,6 +39,20 @@ def vs_crc8(
     for byte in (frame_id & 0xFF, (frame_id >> 8) & 0xFF, *data[:-1]):
         crc = _CRC8_SAE_J1850[crc ^ byte]
     return crc ^ 0xFF
+
+
+def vs_crc8_source(frame_id: int, length: int) -> str:
+    """``vs_crc8(frame_id, data)`` of a frame of ``length`` bytes as one Python expression
+    over ``data`` and the table ``CRC8`` (``SOURCE_NAMES``), for the readers that
+    ``can/frame_reader.py`` generates: the id's two bytes folded into the start value,
+    then one table step per data byte but the last, unrolled."""
+    crc = 0xFF
+    for byte in (frame_id & 0xFF, (frame_id >> 8) & 0xFF):
+        crc = _CRC8_SAE_J1850[crc ^ byte]
+    expr = f"0x{crc:02x}"
+    for i in range(length - 1):
+        expr = f"CRC8[{expr} ^ data[{i}]]"
+    return f"{expr} ^ 0xff"
 
 
 def toyota_sum(frame_id: int, data: bytes, checksum_mask: bytes, counter_mask: bytes) -> int:
@@ -75,6 +89,12 @@ SCHEMES: dict[str, ChecksumFn] = {
     "hyundai_nibble": hyundai_nibble,
     "hyundai_whl_spd11": hyundai_whl_spd11,
 }
+
+
+# the schemes the generated readers write out inline (the others they call): the source of
+# the value for a frame id and length, an expression over ``data`` and SOURCE_NAMES
+INLINE: Mapping[ChecksumFn, Callable[[int, int], str]] = {vs_crc8: vs_crc8_source}
+SOURCE_NAMES: Mapping[str, object] = {"CRC8": _CRC8_SAE_J1850}
 
 
 def scheme(name: str) -> ChecksumFn:

@@ -7,17 +7,20 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import can
 import cantools
 import cantools.database
 
-from vehicle_stack.can.bit_layout import MessageLayout, decode_frame, message_layout
+from vehicle_stack.can.bit_layout import MessageLayout, message_layout
 from vehicle_stack.can.checksums import ChecksumFn, scheme
 from vehicle_stack.can.dbc_loader import load_dbc
 from vehicle_stack.can.fields import SplitField
+from vehicle_stack.can.frame_reader import Reader, Receiver, reader, receiver
 from vehicle_stack.can.profile import MessageChecks, Profile
+from vehicle_stack.can.rejected import Rejected
 from vehicle_stack.errors import InputError
 from vehicle_stack.messages import (
     Acceleration,
@@ -26,6 +29,9 @@ from vehicle_stack.messages import (
     ReferencePosition,
     WheelSpeeds,
 )
+
+if TYPE_CHECKING:
+    from vehicle_stack.can.rx_checks import RxChecks
 
 ROLE_WHEEL_SPEEDS = "wheel_speeds"
 ROLE_ACCELERATION = "acceleration"
@@ -60,14 +66,11 @@ class RxMessage:
     invalid: tuple[tuple[str, float], ...]
     period_s: float | None
     timeout_s: float | None
+    # decode and checks of one frame (``frame_reader``), made from the fields above
+    read: Reader = field(init=False, repr=False, compare=False)
 
-
-class Rejected(Exception):
-    """A frame that cannot be used; ``reason`` is the key counted in ``frames_rejected``."""
-
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
-        self.reason = reason
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "read", reader(self))
 
 
 class Codec:
@@ -104,6 +107,13 @@ class Codec:
         self._own_ids = {
             (self.messages[n].frame_id, self.messages[n].is_extended_frame) for n in own
         }
+        # The live path, what ``Pipeline.process`` runs on every frame before the
+        # estimator: ``receive(frame, checks) -> (rx, values)``, the lookup's frame checks,
+        # decode, checksum, validity signals and the counter check against the RxChecks
+        # ``checks``; raises Rejected. One generated function (``frame_reader.receiver``)
+        # with a branch per message of plain integer signals; the others and every frame
+        # it does not expect take ``receive_reference``, which does the same by its steps.
+        self.receive: Receiver = receiver(self.rx.values(), self.receive_reference)
 
     def _check_signals(self) -> None:
         """Every signal the profile names exists in its message: a misspelt command
@@ -223,37 +233,23 @@ class Codec:
         return rx
 
     def decode(self, rx: RxMessage, data: bytes | bytearray) -> dict[str, float]:
-        """Decode and verify the checksum; raises Rejected.
+        """Decode and verify the checksum and validity signals; raises Rejected.
 
-        A message of plain integer signals is read by shift and mask (bit_layout: the
-        same values as cantools, about twice as fast); any other goes through cantools.
-        A multiplexed message gives the signals its multiplexor selects; a multiplexor
+        cantools' values (``decode_choices=False``), through the message's reader
+        (``frame_reader``: generated for plain integer signals, else cantools). A
+        multiplexed message gives the signals its multiplexor selects; a multiplexor
         value the DBC does not define (an OBD-II PID it does not list) is not an error:
         the frame gives its signals outside the multiplexing only."""
-        raw = bytes(data)
-        layout = rx.layout
-        if layout is not None and len(raw) == layout.length:
-            values = decode_frame(layout, raw)
-        else:
-            try:
-                decoded = rx.dbc_message.decode(raw, decode_choices=False, scaling=True)
-                values = dict(decoded)  # type: ignore[arg-type]
-            except Exception:  # cantools: bad length or data for this message
-                if rx.mux_base is None or len(raw) != rx.mux_base.length:
-                    raise Rejected("decode_error") from None
-                values = decode_frame(rx.mux_base, raw)
-        ck, ctr = rx.checksum, rx.counter
-        if rx.checksum_fn is not None and ck is not None:
-            ctr_mask = ctr.mask if ctr is not None else bytes(len(raw))
-            if ck.value(values) != rx.checksum_fn(rx.frame_id, raw, ck.mask, ctr_mask):
-                raise Rejected("checksum")
-        for sig, wanted in rx.valid:  # a multiplexed signal is checked where it is present
-            if sig in values and int(values[sig]) != wanted:
-                raise Rejected("signal_invalid")
-        for sig, marker in rx.invalid:
-            if sig in values and abs(values[sig] - marker) < 1e-9:
-                raise Rejected("signal_invalid")
-        return values
+        return rx.read(data)[0]
+
+    def receive_reference(
+        self, frame: can.Message, checks: RxChecks
+    ) -> tuple[RxMessage, dict[str, float]]:
+        """``receive`` by its steps: ``lookup``, ``rx.read``, ``check_counter_value``."""
+        rx = self.lookup(frame)
+        values, counter = rx.read(frame.data)
+        checks.check_counter_value(rx, counter)
+        return rx, values
 
     def measurements(self, rx: RxMessage, t: float, values: dict[str, float]) -> list[Measurement]:
         """Typed measurements of a decoded frame (a message may serve several roles).
@@ -283,7 +279,7 @@ class Codec:
         for m in out:
             for v in _floats(m):
                 if not math.isfinite(v):
-                    raise Rejected("non_finite")
+                    raise Rejected("non_finite", rx.name)
         return out
 
     def _selected(self, role: str, values: dict[str, float]) -> bool:

@@ -7,6 +7,7 @@ checksum likewise; a field lists its signals LSB first and reads or writes the w
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import cantools.database
 
@@ -29,7 +30,7 @@ class SplitField:
                 mask[i] |= b
         return cls(names, lengths, bytes(mask))
 
-    @property
+    @cached_property
     def modulo(self) -> int:
         return 1 << sum(self.lengths)
 

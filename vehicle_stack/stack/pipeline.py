@@ -20,7 +20,7 @@ from collections.abc import Callable
 
 import can
 
-from vehicle_stack.can.codec import Codec, Rejected, RxMessage
+from vehicle_stack.can.codec import Codec, Rejected
 from vehicle_stack.can.rx_checks import RxChecks
 from vehicle_stack.config import Config
 from vehicle_stack.estimation.estimator import Estimator
@@ -132,16 +132,13 @@ class Pipeline:
             return self._tick(self.clock) if decision.step is Step.JUMP else []
         t = decision.t
         self.monitor.frame_time(t, clock)
-        rx: RxMessage | None = None
         try:
-            rx = self.codec.lookup(frame)
-            values = self.codec.decode(rx, frame.data)
-            self.rx.check_counter(rx, values)
+            rx, values = self.codec.receive(frame, self.rx)  # lookup, decode, rx checks
             measurements = self.codec.measurements(rx, t, values)
         except Rejected as r:
             self.rejected[r.reason] += 1
-            if rx is not None:
-                self.rejected_by_message[rx.name] += 1
+            if r.message is not None:
+                self.rejected_by_message[r.message] += 1
             self.monitor.rejected(r.reason, clock)
             return self._tick(clock) if clock > -math.inf else []
         self.frame_clock.advance(t)  # only a frame that passed its checks moves it
