@@ -1,6 +1,7 @@
 """Frames to typed measurements and back, through a vehicle profile and its DBC(s).
 
-Stateless: the checks that need history (counters, timeouts) live in ``rx_checks``.
+Stateless: the checks that need history (counters, timeouts) keep their state in
+``rx_checks.RxChecks``, which ``Codec.receive`` is given.
 """
 
 from __future__ import annotations
