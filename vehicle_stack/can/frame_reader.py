@@ -1,29 +1,30 @@
-"""Decode and check the frames of one received message: functions generated per message.
+"""Decode and check received frames: Python functions generated from the DBC and profile.
 
-Two entry points per message, made when the codec is built:
+Made when the codec is built:
 
-- ``reader(rx)``: ``read(data) -> (values, counter)``, stateless (``Codec.decode``): the
-  signals as cantools decodes them (``Message.decode(data, decode_choices=False)``), the
-  checksum and the profile's ``valid``/``invalid`` signals verified (``Rejected``
-  otherwise), and the counter field's value (None: the message has no counter).
-- ``receiver(rx, other)``: ``receive(frame, checks) -> (rx, values)``, the live path
-  (``Codec.receive``, what ``Pipeline.process`` runs on every frame): the same decode and
-  checks, and the counter check against the ``RxChecks`` state, in one call. A frame it
-  does not expect (an error or remote frame, the other id kind, another length) goes to
-  ``other``, the codec's lookup, which rejects it with its reason.
+- ``reader(rx)``: per message, ``read(data) -> (values, counter)``, stateless
+  (``Codec.decode``): the signals as cantools decodes them (``Message.decode(data,
+  decode_choices=False)``), the checksum and the profile's ``valid``/``invalid`` signals
+  verified (``Rejected`` otherwise), and the counter field's value (None: no counter).
+- ``receiver(messages, other)``: per codec, ``receive(frame, checks) -> (rx, values)``, the
+  live path (``Codec.receive``, what ``Pipeline.process`` runs on every frame): a branch
+  per message with the same decode and checks and the counter check against the
+  ``RxChecks`` state, in one call. A frame no branch expects (an error or remote frame,
+  another id or id kind, another length) goes to ``other``, the codec's lookup, which
+  rejects it with its reason or finds its message.
 
-A message of plain integer signals (``bit_layout.message_layout``) of at most 8 bytes gets
-both as Python source generated from its DBC and profile and compiled once: one
-``int.from_bytes`` per byte order, each signal's shift, mask, sign, scale and offset
-written in as literals, the stack's CRC-8 unrolled over its 256-entry table
-(``checksums.INLINE``; other schemes are called), no loop over signals. Why generated
-code: the per-signal loop of ``bit_layout.decode_frame``, the CRC-8 loop,
-``SplitField.value`` and the calls between lookup, decode and counter check were the live
-path's time (docs/benchmarks.md#what-bounds-each-figure); a closure over precomputed
-tuples still pays a loop iteration per signal; cantools generates C
-(``cantools generate_c_source``), not Python; numba and Cython were measured and not
-taken (import cost). The source is registered with ``linecache``:
-``inspect.getsource(rx.read)`` shows it, tracebacks and profiles point into it.
+A message of plain integer signals (``bit_layout.message_layout``) gets its reader and,
+of at most 8 bytes, its branch as Python source, compiled once: one ``int.from_bytes``
+per byte order, each signal's shift, mask, sign, scale and offset written in as
+literals, the stack's CRC-8 unrolled over its 256-entry table (``checksums.INLINE``;
+other schemes are called), no loop over signals. Why generated code: the per-signal loop
+of ``bit_layout.decode_frame``, the CRC-8 loop, ``SplitField.value`` and the calls
+between lookup, decode and counter check were the live path's time
+(docs/benchmarks.md#what-bounds-each-figure); a closure over precomputed tuples still
+pays a loop iteration per signal; cantools generates C (``cantools generate_c_source``),
+not Python; numba and Cython were measured and not taken (import cost). The source is
+registered with ``linecache``: ``inspect.getsource(rx.read)`` shows it, tracebacks and
+profiles point into it.
 
 Any other message (multiplexed, float signals, a constant that is not a plain number) is
 read by ``read_reference``: ``bit_layout``/cantools, then the checks one by one, the
