@@ -92,6 +92,7 @@ def receiver(messages: Iterable[RxMessage], other: Receiver) -> Receiver:
     lookup's fd_frame rule), tried in order of rate, fastest first; every other frame goes
     to ``other``."""
     branches: list[str] = []
+    ids: list[int] = []
     names: dict[str, object] = {"other": other}
     fast = [rx for rx in messages if rx.length <= 8]
     fast.sort(key=lambda rx: math.inf if rx.period_s is None else rx.period_s)
@@ -101,6 +102,7 @@ def receiver(messages: Iterable[RxMessage], other: Receiver) -> Receiver:
             continue
         names.update(body.names)
         names[f"RX_{i}"] = rx
+        ids.append(rx.frame_id)
         kind = "extended" if rx.is_extended else "not extended"
         branches += [
             f"    if frame_id == 0x{rx.frame_id:x} and {kind}:  # {rx.name}",
@@ -113,11 +115,14 @@ def receiver(messages: Iterable[RxMessage], other: Receiver) -> Receiver:
         ]
     if not branches:
         return other
+    # an id no branch reads (most of a real car's bus: 91 % of the Genesis log) goes to
+    # the lookup at once, not through every branch
+    names["BRANCH_IDS"] = frozenset(ids)
     lines = [
         "def receive(frame, checks):",
-        "    if frame.is_error_frame or frame.is_remote_frame:",
-        "        return other(frame, checks)  # the lookup rejects it",
         "    frame_id, extended = frame.arbitration_id, frame.is_extended_id",
+        "    if frame_id not in BRANCH_IDS or frame.is_error_frame or frame.is_remote_frame:",
+        "        return other(frame, checks)  # the lookup rejects it, or finds its message",
         *branches,
         "    return other(frame, checks)  # the lookup rejects it, or finds its message",
     ]
