@@ -38,6 +38,9 @@ EXPERIMENTS: dict[str, Experiment] = {
     "global-start": Experiment(
         "global_start", "no position known: whole-map match, distance to lock and to < 5 m"
     ),
+    "dp-optimum": Experiment(
+        "dp_optimum", "DP planner against its converged optimum: energy gap, solve time, fronts"
+    ),
     "outage": Experiment(
         "outage",
         "GPS lost at a known position: map-aided vs velocity integration, 1-3 km",

@@ -189,7 +189,8 @@ def _stage_values(route: Route, s: Array, ds: float) -> tuple[Array, Array]:
     return v_max, v_min
 
 
-def _stage_grade(route: Route, grade_map: GradeMap | None, s: Array) -> Array:
+def stage_grade(route: Route, grade_map: GradeMap | None, s: Array) -> Array:
+    """Grade at positions s: the map's, else the route's column, else flat (checked)."""
     if grade_map is not None:
         grade = np.asarray(grade_map.grade_at(s), dtype=np.float64)
     elif route.grade is not None:
@@ -228,7 +229,7 @@ def stage_grid(
     s = route.s_m[0] + ds * np.arange(n + 1, dtype=np.float64)
     s[-1] = route.s_m[-1]
     v_max, v_min = _stage_values(route, s, ds)
-    grade = _stage_grade(route, grade_map, s)
+    grade = stage_grade(route, grade_map, s)
     top = _floor_node(float(np.max(v_max)), dv_mps)
     if top < 1:
         raise InputError("route: v_max is below one speed step everywhere")
@@ -360,6 +361,14 @@ def _track_cost(grid: StageGrid, gamma: float, k: int | IntArray, i: Array) -> A
     return out
 
 
+def _time_cost(grid: StageGrid, time_weight: float, node_sum: Array) -> Array:
+    """time_weight * dt of steps whose two speeds sum to node_sum (node units); a step
+    from standstill to standstill (sum 0) is infinite, and infeasible anyway."""
+    with np.errstate(divide="ignore"):
+        out: Array = (2.0 * grid.ds_m * time_weight / grid.dv_mps) / np.asarray(node_sum)
+    return out
+
+
 def _landing_u(grid: StageGrid, i: Array, target: Array, ck: Array) -> Array:
     """Input that takes node position i exactly to node target (unclipped)."""
     out: Array = (target * target - grid.a * i * i - ck) / grid.b
@@ -372,16 +381,25 @@ def solve(
     n_inputs: int = 61,
     power_speed: PowerSpeed = "mean",
     dtype: type[np.floating] = np.float32,
+    time_weight: float = 0.0,
 ) -> DPResult:
-    """Solve the DP on a stage grid (backward sweep, then forward sweep re-optimizing)."""
+    """Solve the DP on a stage grid (backward sweep, then forward sweep re-optimizing).
+
+    ``time_weight`` (cost per second of trip time, in the cost's units) adds
+    time_weight * dt to every step, dt = 2 ds / (v + v_next): with gamma = 0 the plans
+    trace the energy-against-trip-time front itself (planning/optimum.py). It is not the
+    paper's cost, and 0 (the default) leaves the paper's problem as it was.
+    """
     _check_gamma(gamma)
+    if not (math.isfinite(time_weight) and time_weight >= 0.0):
+        raise InputError(f"time_weight must be a number >= 0, got {time_weight!r}")
     if power_speed not in ("mean", "start"):
         raise InputError(f"power_speed must be 'mean' or 'start', got {power_speed!r}")
     veh = grid.vehicle
     u = _inputs(veh, n_inputs)
-    j_tab = _backward(grid, gamma, u, power_speed, dtype)
-    v, u_step = _forward(grid, gamma, u, power_speed, j_tab)
-    profile = _profile(grid, v, gamma, power_speed, u_step)
+    j_tab = _backward(grid, gamma, u, power_speed, dtype, time_weight)
+    v, u_step = _forward(grid, gamma, u, power_speed, j_tab, time_weight)
+    profile = _profile(grid, v, gamma, power_speed, u_step, time_weight)
     return DPResult(profile, grid, gamma, n_inputs, power_speed)
 
 
@@ -391,6 +409,7 @@ def _backward(
     u: Array,
     power_speed: PowerSpeed,
     dtype: type[np.floating],
+    time_weight: float = 0.0,
 ) -> npt.NDArray[np.floating]:
     """Cost-to-go J[k, i] of every stage (offset per stage; _BIG where infeasible).
 
@@ -466,12 +485,16 @@ def _backward(
         np.copyto(idx, frac, casting="unsafe")
         np.subtract(pos, frac, out=frac)
         node_t = node.astype(dtype)[:, None]
+        # time cost of each transition: time_weight * 2 ds / (dv (i + i_next))
+        timed = _time_cost(grid, time_weight, pos + node_t) if time_weight > 0.0 else None
         if mean:
             cost = np.add(pos, node_t, out=pos)
             cost *= kappa_t
         else:
             cost = np.multiply(node_t, kappa_t, out=pos)
         cost[:, nu:] = land_cost
+        if timed is not None:
+            cost += timed.astype(dtype)
         track = _track_cost(grid, gamma, stage, node).astype(dtype)
         zero = np.flatnonzero(node == 0.0)
         if zero.size:  # standstill cannot stay at standstill
@@ -510,6 +533,7 @@ def _forward(
     u: Array,
     power_speed: PowerSpeed,
     j_tab: npt.NDArray[np.floating],
+    time_weight: float = 0.0,
 ) -> tuple[Array, Array]:
     """Forward sweep from standstill, re-optimizing at the actual state (float64).
 
@@ -551,6 +575,8 @@ def _forward(
         q *= frac
         q += j0
         q += kappa * (pos + i) if mean else kappa * i
+        if time_weight > 0.0:
+            q += _time_cost(grid, time_weight, pos + i)
         for col, target in ((nu, t_lo), (nu + 1, t_hi)):
             ok = pmax >= 0.0 and pmin - EPS_NODE <= target <= pmax + EPS_NODE
             if ok and (i > 0.0 or target > 0):
@@ -576,27 +602,44 @@ def _forward(
 # ---------------------------------------------------------------------- accounting
 def step_inputs(grid: StageGrid, v: Array) -> Array:
     """The input of each step that takes v[k] to v[k+1] under Eq. 11 (N values, N)."""
-    veh = grid.vehicle
-    ds = grid.ds_m
+    return inputs_along(grid.vehicle, grid.ds_m, grid.grade, v)
+
+
+def inputs_along(veh: VehicleParams, ds: float, grade: Array, v: Array) -> Array:
+    """Eq. 11 solved for u on stages every ds with these speeds and grades (N values)."""
     resist = veh.drag_factor * v[:-1] ** 2
-    resist = resist + rolling_resistance(veh, grid.grade[:-1]) + gravity_force(veh, grid.grade[:-1])
+    resist = resist + rolling_resistance(veh, grade[:-1]) + gravity_force(veh, grade[:-1])
     out: Array = veh.mass_kg * (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * ds) + resist
     return out
 
 
 def profile_cost(
-    grid: StageGrid, v: Array, u: Array, gamma: float, power_speed: PowerSpeed = "mean"
+    grid: StageGrid,
+    v: Array,
+    u: Array,
+    gamma: float,
+    power_speed: PowerSpeed = "mean",
+    time_weight: float = 0.0,
 ) -> float:
-    """The planner's objective sum((v_bill u_p + gamma (v - v_max)^2) ds) in km/h, N, m."""
+    """The planner's objective sum((v_bill u_p + gamma (v - v_max)^2) ds) in km/h, N, m,
+    plus time_weight times the trip time when it is given."""
     up = np.maximum(u[:-1], 0.0)
     v_bill = 0.5 * (v[:-1] + v[1:]) if power_speed == "mean" else v[:-1]
     dev = KMH_PER_MPS * (v[:-1] - grid.v_max_mps[:-1])
     per_m = KMH_PER_MPS * v_bill * up + gamma * dev * dev
-    return float(np.sum(per_m) * grid.ds_m)
+    cost = float(np.sum(per_m) * grid.ds_m)
+    if time_weight > 0.0:
+        cost += time_weight * float(np.sum(2.0 * grid.ds_m / (v[:-1] + v[1:])))
+    return cost
 
 
 def _profile(
-    grid: StageGrid, v: Array, gamma: float, power_speed: PowerSpeed, u: Array | None = None
+    grid: StageGrid,
+    v: Array,
+    gamma: float,
+    power_speed: PowerSpeed,
+    u: Array | None = None,
+    time_weight: float = 0.0,
 ) -> Profile:
     """Inputs (from the dynamics unless given), time and energy of a speed profile."""
     if u is None:
@@ -605,7 +648,7 @@ def _profile(
     dt = grid.ds_m / v_mean
     t = np.concatenate(([0.0], np.cumsum(dt)))
     energy = traction_energy_kwh(u[:-1], v_mean, dt)
-    cost = profile_cost(grid, v, u, gamma, power_speed)
+    cost = profile_cost(grid, v, u, gamma, power_speed, time_weight)
     return Profile(Plan(grid.s_m.copy(), v, u, t), energy, float(t[-1]), cost)
 
 

@@ -37,9 +37,13 @@ def read_drive(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return v, limit
 
 
-def build(v: np.ndarray, limit: np.ndarray) -> dict[str, np.ndarray]:
-    """Route columns s_m, v_max_mps, v_min_mps (grade added by the caller)."""
-    s = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]))))  # 1 s rows, trapezoid
+def build(
+    v: np.ndarray, limit: np.ndarray, length_m: float = LENGTH_M, scale: float = 1.0
+) -> dict[str, np.ndarray]:
+    """Route columns s_m, v_max_mps, v_min_mps (grade added by the caller) of the first
+    ``length_m`` of a drive of 1 Hz speeds (m/s); ``scale`` multiplies the integrated
+    distance (an odometer correction onto a map's length)."""
+    s = scale * np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]))))  # 1 s rows
     standing = v < STANDING_KMH / 3.6
     # stops: each standstill that follows motion, queue creeping merged into one stop
     first = np.flatnonzero(standing[1:] & ~standing[:-1]) + 1
@@ -49,13 +53,13 @@ def build(v: np.ndarray, limit: np.ndarray) -> dict[str, np.ndarray]:
             stops[-1] = float(x)
         else:
             stops.append(float(x))
-    inside = [x for x in stops if END_MARGIN_M < x < LENGTH_M - END_MARGIN_M]
+    inside = [x for x in stops if END_MARGIN_M < x < length_m - END_MARGIN_M]
     # traffic-flow speed of each 100 m segment: its length over the time spent moving in it
     moving_time = np.concatenate(([0.0], np.cumsum(~standing[1:])))
-    edges = np.arange(0.0, LENGTH_M + SEGMENT_M / 2, SEGMENT_M)
+    edges = np.arange(0.0, length_m + SEGMENT_M / 2, SEGMENT_M)
     t_edges = np.interp(edges, s, moving_time)
-    flow = SEGMENT_M / np.diff(t_edges)
-    grid = np.arange(0.0, LENGTH_M + SPACING_M / 2, SPACING_M)
+    flow = np.diff(edges) / np.diff(t_edges)
+    grid = np.arange(0.0, length_m + SPACING_M / 2, SPACING_M)
     seg = np.minimum((grid // SEGMENT_M).astype(int), flow.size - 1)
     v_max = np.minimum(flow[seg], np.interp(grid, s, limit))
     for x in inside:
