@@ -34,9 +34,9 @@ from vehicle_stack.planning import dp, optimum
 NAME = "dp-optimum"
 ROUTES = ("urban-12km", "rabat-ring-14km", "omaha-15km")
 FRONT_GAMMAS = (0.1, 1.0, 3.0, 10.0, 30.0, 100.0, 1000.0)
-FRONT_TIME_WEIGHTS = (2e3, 5e3, 1e4, 2e4, 5e4, 1e5, 1e6)
+# log-spaced, denser than the gammas: the fast end of the front bends sharply
+FRONT_TIME_WEIGHTS = tuple(float(w) for w in np.geomspace(2e3, 1e6, 13).round(-2))
 GAP_MAX_PCT = 1.0
-SOLVE_MAX_S = 0.1  # for 12 km; the bench's dp_plan figure is the measurement of record
 TIMING_RUNS = 3
 
 
@@ -161,10 +161,10 @@ def run(out_dir: Path, runs: int | None = None) -> dict[str, Any]:
     routes = [_route(r) for r in track(ROUTES, f"experiment {NAME}", unit="routes")]
     gaps = [p["gap_pct"] for r in routes for p in r["points"]]
     per_12km = [p["solve_s"] * 12.0 / r["length_km"] for r in routes for p in r["points"]]
+    # the solve time is reported, not judged: the bench's dp_plan figure is its measurement
     acceptance = {
         "gap_at_most_1_pct": max(gaps) <= GAP_MAX_PCT,
         "reference_converged_0.1_pct": all(p["converged"] for r in routes for p in r["points"]),
-        "solve_at_most_0.1_s_per_12_km": max(per_12km) <= SOLVE_MAX_S,
     }
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -172,8 +172,14 @@ def run(out_dir: Path, runs: int | None = None) -> dict[str, Any]:
         raise InputError(f"{out_dir}: cannot create ({exc.strerror or exc})") from None
     png = out_dir / f"{NAME}.png"
     _plot(png, routes)
+    rows = [
+        {"route": r["route"], **{k: v for k, v in p.items() if k != "refinement"}}
+        for r in routes
+        for p in r["points"]
+    ]
     result = {
         "experiment": NAME,
+        "rows": rows,
         "default_grid": optimum.DEFAULT.label(),
         "levels": [lv.label() for lv in (optimum.DEFAULT, *optimum.LEVELS)],
         "evaluation_ds_m": optimum.EVAL_DS_M,
@@ -208,7 +214,8 @@ def render(result: dict[str, Any]) -> str:
         lines.append(f"{'ok  ' if ok else 'FAIL'} {key}")
     lines.append(
         f"worst gap {result['worst_gap_pct']:+.2f} %, worst solve "
-        f"{result['worst_solve_s_per_12_km']:.3f} s per 12 km"
+        f"{result['worst_solve_s_per_12_km']:.3f} s per 12 km (here; the bench's dp_plan "
+        "figure judges the time)"
     )
     lines.append(f"fronts: {result['png']}")
     return "\n".join(lines)

@@ -12,22 +12,26 @@ were planned on (urban-12km, gamma = 10). Plans of different grids are therefore
 by ``evaluate``: the speeds of each step are taken at constant force (v^2 linear in s, the
 step dynamics of Eq. 11), and the inputs, energy and trip time recomputed with the same
 forces on stages of ``EVAL_DS_M`` (0.25 m), where halving the step moves the energy by
-less than 0.01 %. ``Evaluation.u_*_n`` show how far outside the input limits the plan's
+about 0.02 %. ``Evaluation.u_*_n`` show how far outside the input limits the plan's
 speeds need the car to go under that model.
 
-Equal trip time. gamma weighs the tracking term against energy, and on a finer grid the
-same gamma lands at another trip time, so plans are compared at equal evaluated trip
-time: ``match_trip_time`` finds the gamma at which a grid's plan takes a given trip time,
-by regula falsi (Illinois) on log gamma against log trip time, which falls monotonically
-as gamma grows. ``scipy.optimize.brentq`` would iterate to a tight root; the plan's trip
-time is a step function of gamma at the grid's resolution, so the stopping rule is a
-tolerance on the trip time itself.
+Equal trip time. The reference is the energy-optimal plan of the default plan's trip
+time: the same DP with gamma = 0 and a cost per second of trip time (``time_weight``),
+the weight found by ``match_trip_time``. Matching gamma instead is possible
+(``weight="gamma"``) but is no reference: plans of the paper's cost at equal trip time
+are not the least energy for that time, and finer grids need another gamma for the same
+time (10 -> 14 on urban-12km), so their gamma plans can use more energy than the coarse
+one. ``match_trip_time`` is regula falsi (Illinois) on log weight against log trip time,
+which falls monotonically as the weight grows. ``scipy.optimize.brentq`` would iterate
+to a tight root; the plan's trip time is a step function of the weight at the grid's
+resolution, so the stopping rule is a tolerance on the trip time itself.
 
 Why refinement and not a continuous polish (OSQP, SLSQP) of the DP's plan: a polish
 optimizes the speeds of the same stages (ds fixed), so it removes the speed and input
-grid's error but not the stage length's, which is the larger part here (above); the
-refinement converges all three, at seconds a solve on the bundled routes
-(docs/planner.md, "The converged optimum").
+grid's error but not the stage length's, which is the larger part: on urban-12km at
+gamma = 10, dv 0.1 -> 0.02 m/s with 61 -> 241 inputs at ds 10 m moves the evaluated
+energy by 0.06 %, ds 10 -> 2 m at dv 0.1 m/s by 1.7 %. Refinement converges all three,
+at seconds a solve on the bundled routes (docs/planner.md, "The converged optimum").
 """
 
 from __future__ import annotations
