@@ -10,6 +10,8 @@ fine speed grid it must come close.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -29,17 +31,32 @@ KMH = 3.6
 
 
 # ------------------------------------------------------------------ brute force
+def _next_w(grid: dp.StageGrid, k: Any, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The grid's stage model (vehicle.py forces at the grid's grade of the step) solved
+    for the next speed squared: Eq. 11 (drag at v_k), or the drag at the mean of v^2."""
+    p, ds, m = grid.grade[k], grid.ds_m, VEH.mass_kg
+    if grid.stage_model == "eq11":
+        f_total = u - air_drag(VEH, v) - rolling_resistance(VEH, p) - gravity_force(VEH, p)
+        eq11: np.ndarray = v * v + 2.0 * ds * f_total / m
+        return eq11
+    f_start = u - 0.5 * air_drag(VEH, v) - rolling_resistance(VEH, p) - gravity_force(VEH, p)
+    out: np.ndarray = (v * v + 2.0 * ds * f_start / m) / (1.0 + ds * VEH.drag_factor / m)
+    return out
+
+
 def _next_state(grid: dp.StageGrid, k: int, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Exact Eq. 11 (vehicle.py forces), NaN where the car stops short."""
-    p = grid.grade[k]
-    f_total = u - air_drag(VEH, v) - rolling_resistance(VEH, p) - gravity_force(VEH, p)
-    w = v * v + 2.0 * grid.ds_m * f_total / VEH.mass_kg
+    """The next speed of the stage model, NaN where the car stops short."""
+    w = _next_w(grid, k, v, u)
     return np.where(w >= 0.0, np.sqrt(np.maximum(w, 0.0)), np.nan)
 
 
 def _landing_input(grid: dp.StageGrid, k: int, v: np.ndarray, target: float) -> np.ndarray:
     p = grid.grade[k]
-    resist = air_drag(VEH, v) + rolling_resistance(VEH, p) + gravity_force(VEH, p)
+    if grid.stage_model == "eq11":
+        drag = air_drag(VEH, v)
+    else:
+        drag = 0.5 * (air_drag(VEH, v) + air_drag(VEH, target))
+    resist = drag + rolling_resistance(VEH, p) + gravity_force(VEH, p)
     return VEH.mass_kg * (target**2 - v * v) / (2.0 * grid.ds_m) + resist
 
 
@@ -96,11 +113,14 @@ def tiny_route(seed: int) -> Route:
     return Route.from_limits(s, v_max, grade)
 
 
+@pytest.mark.parametrize("stage_model", ["eq11", "mean"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("gamma", [10.0, 0.1])
 @pytest.mark.parametrize("n_inputs", [5, 9])
-def test_dp_against_brute_force(seed: int, gamma: float, n_inputs: int) -> None:
-    grid = dp.stage_grid(tiny_route(seed), dv_mps=0.02)
+def test_dp_against_brute_force(
+    seed: int, gamma: float, n_inputs: int, stage_model: dp.StageModel
+) -> None:
+    grid = dp.stage_grid(tiny_route(seed), dv_mps=0.02, stage_model=stage_model)
     best = brute_force(grid, gamma, n_inputs)
     for dtype in (np.float32, np.float64):
         res = dp.solve(grid, gamma, n_inputs, dtype=dtype)
@@ -153,6 +173,13 @@ def bundled_plans(bundled_grid: dp.StageGrid) -> dict[float, dp.DPResult]:
     return {g: dp.solve(bundled_grid, g) for g in (10.0, 0.1)}
 
 
+@pytest.fixture(scope="module")
+def bundled_mean_plan() -> dp.DPResult:
+    """The gamma = 0.1 plan of urban-12km in the "mean" stage model."""
+    inputs = load_inputs("urban-12km")
+    return dp.plan_route(inputs.route, 0.1, None, inputs.grade_map, stage_model="mean")
+
+
 @pytest.mark.parametrize("gamma", [10.0, 0.1])
 def test_constraints_hold_exactly(
     bundled_grid: dp.StageGrid, bundled_plans: dict[float, dp.DPResult], gamma: float
@@ -171,16 +198,54 @@ def test_constraints_hold_exactly(
     # v_min gave way only where the limits force the single speed U (see the docstring)
     gw = grid.given_way
     assert np.all(grid.v_lo_mps[gw] == grid.v_hi_mps[gw])
-    # the inputs drive the plan: Eq. 11 holds step by step
-    f_total = u[:-1] - air_drag(VEH, v[:-1]) - rolling_resistance(VEH, grid.grade[:-1])
-    f_total = f_total - gravity_force(VEH, grid.grade[:-1])
-    w = v[:-1] ** 2 + 2 * grid.ds_m * f_total / VEH.mass_kg
+    # the inputs drive the plan: the stage model holds step by step
+    w = _next_w(grid, np.arange(grid.n_steps), v[:-1], u[:-1])
     assert np.max(np.abs(np.sqrt(np.maximum(w, 0.0)) - v[1:])) < 1e-6
     # time and energy from the same accounting
     v_mean = 0.5 * (v[:-1] + v[1:])
     assert plan.t_s[-1] == pytest.approx(np.sum(grid.ds_m / v_mean), rel=1e-12)
     energy = np.sum(np.maximum(u[:-1], 0.0)) * grid.ds_m / J_PER_KWH
     assert bundled_plans[gamma].profile.energy_kwh == pytest.approx(energy, rel=1e-9)
+
+
+def test_stage_grade_is_the_mean_grade_of_the_step() -> None:
+    """Stages every 25 m on a grade sampled every 10 m: each step's grade is the integral
+    of the piecewise linear grade over it, so the gravity work of the route is exact."""
+    rng = np.random.default_rng(3)
+    s = np.arange(0.0, 501.0, 10.0)
+    grade = rng.uniform(-0.06, 0.06, size=s.size)
+    route = Route.from_limits(s, np.full(s.size, 10.0), grade)
+    grid = dp.stage_grid(route, ds_m=25.0, stage_model="mean")
+    dense = np.linspace(0.0, 500.0, 500_001)
+    g = np.interp(dense, s, grade)
+    for k in range(grid.n_steps):
+        sel = (dense >= grid.s_m[k]) & (dense <= grid.s_m[k + 1])
+        mean = np.trapezoid(g[sel], dense[sel]) / grid.ds_m
+        assert grid.grade[k] == pytest.approx(mean, abs=1e-9)
+    total = np.sum(grid.grade[:-1]) * grid.ds_m
+    assert total == pytest.approx(np.trapezoid(grade, s), rel=1e-12)
+    # the point grade at the stage (Eq. 11 as written) is far off on this road
+    point = dp.stage_grid(route, ds_m=25.0).grade
+    assert np.array_equal(point, np.interp(grid.s_m, s, grade))
+    assert np.max(np.abs(grid.grade[:-1] - point[:-1])) > 0.01
+
+
+def test_step_input_is_the_mean_input_along_the_step(bundled_mean_plan: dp.DPResult) -> None:
+    """In the "mean" stage model, with v^2 linear in s over each step, Eq. 11 on 0.05 m
+    stages needs inputs whose mean over the step is the plan's input (the point grade at
+    the stage misses it by up to 155 N on this route)."""
+    plan, grid = bundled_mean_plan.plan, bundled_mean_plan.grid
+    n = 200  # 0.05 m stages per 10 m step
+    s = np.linspace(plan.s_m[0], plan.s_m[-1], grid.n_steps * n + 1)
+    v = np.sqrt(np.interp(s, plan.s_m, plan.v_ref_mps**2))
+    inputs = load_inputs("urban-12km")
+    fine = dp.inputs_along(VEH, s[1] - s[0], dp.stage_grade(inputs.route, None, s), v)
+    mean = fine.reshape(grid.n_steps, n).mean(axis=1)
+    assert np.max(np.abs(mean - plan.u_n[:-1])) < 1.0  # N, of +-3000 N
+    # and the plan's own accounting is that of its inputs
+    assert dp.bounds_hold(grid, plan.v_ref_mps)
+    w = _next_w(grid, np.arange(grid.n_steps), plan.v_ref_mps[:-1], plan.u_n[:-1])
+    assert np.max(np.abs(np.sqrt(np.maximum(w, 0.0)) - plan.v_ref_mps[1:])) < 1e-6
 
 
 def test_finer_grid_changes_the_cost_by_less_than_one_percent(

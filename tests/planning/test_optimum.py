@@ -50,6 +50,19 @@ def test_evaluation_on_the_plans_own_stages_is_the_plans_accounting(
     assert ev.energy_kwh == pytest.approx(res.profile.energy_kwh, rel=1e-5)
 
 
+def test_mean_stage_model_accounts_nearer_the_converged_evaluation(
+    short_route: Route, default_plan: tuple[dp.DPResult, optimum.Evaluation]
+) -> None:
+    """The plan's own energy against the converged evaluation of its speeds: the "mean"
+    stage model (mean grade, drag at the mean of v^2) is nearer than Eq. 11 as written."""
+    eq11, ev_eq11 = default_plan
+    mean = dp.plan_route(short_route, 0.1, stage_model="mean")
+    ev_mean = optimum.evaluate(mean.plan, short_route)
+    err_eq11 = abs(eq11.profile.energy_kwh / ev_eq11.energy_kwh - 1.0)
+    err_mean = abs(mean.profile.energy_kwh / ev_mean.energy_kwh - 1.0)
+    assert err_mean < err_eq11
+
+
 def test_evaluation_model_is_converged_in_its_step(
     short_route: Route, default_plan: tuple[dp.DPResult, optimum.Evaluation]
 ) -> None:
@@ -111,3 +124,5 @@ def test_bad_targets_are_input_errors(short_route: Route) -> None:
         optimum.match_trip_time(short_route, optimum.DEFAULT, 100.0, np.nan)
     with pytest.raises(InputError, match="time_weight"):
         dp.solve(dp.stage_grid(short_route), 0.0, time_weight=-1.0)
+    with pytest.raises(InputError, match="stage_model"):
+        dp.stage_grid(short_route, stage_model="exact")  # type: ignore[arg-type]

@@ -27,7 +27,7 @@ import numpy as np
 
 from vehicle_stack.bench import benchlib
 from vehicle_stack.io.plan_inputs import load_inputs
-from vehicle_stack.model.vehicle import VehicleParams, gravity_force, rolling_resistance
+from vehicle_stack.model.vehicle import VehicleParams
 from vehicle_stack.planning import dp
 
 GAMMA = 10.0
@@ -44,17 +44,17 @@ def fast(route: Any, grade_map: Any) -> dp.DPResult:
 def _candidates(
     grid: dp.StageGrid, k: int, v: np.ndarray, u: np.ndarray, veh: VehicleParams
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Next speeds (NaN: stops short) and inputs of every state x (grid + landing) input."""
-    ds, m = grid.ds_m, veh.mass_kg
-    resist = veh.drag_factor * v * v + rolling_resistance(veh, grid.grade[k])
-    resist = resist + gravity_force(veh, grid.grade[k])
-    w = v[:, None] ** 2 + 2.0 * ds * (u[None, :] - resist[:, None]) / m
+    """Next speeds (NaN: stops short) and inputs of every state x (grid + landing) input,
+    in the grid's stage model: v_next^2 = a v^2 + dv^2 (b u + c_k)."""
+    sq = grid.dv_mps**2
+    base = grid.a * v * v + sq * grid.c[k]
+    w = base[:, None] + sq * grid.b * u[None, :]
     vn = np.where(w >= 0.0, np.sqrt(np.abs(w)), np.nan)
     uu = np.broadcast_to(u[None, :], vn.shape)
     land_v, land_u = [], []
     for t in (grid.lo[k + 1], grid.hi[k + 1]):
         target = t * grid.dv_mps
-        ul = m * (target**2 - v * v) / (2.0 * ds) + resist
+        ul = (target**2 - base) / (sq * grid.b)
         ok = (ul >= veh.u_min_n - 0.05) & (ul <= veh.u_max_n + 0.05) & ((v > 0) | (target > 0))
         land_v.append(np.where(ok, target, np.nan))
         land_u.append(np.clip(ul, veh.u_min_n, veh.u_max_n))
@@ -120,25 +120,24 @@ def python_loop_stage_s(route: Any, grade_map: Any, stages: int) -> float:
     veh = VehicleParams()
     grid = dp.stage_grid(route, veh, grade_map, 10.0, 0.1)
     u = np.linspace(veh.u_min_n, veh.u_max_n, N_INPUTS).tolist()
-    dv, ds, m, kd = grid.dv_mps, grid.ds_m, veh.mass_kg, veh.drag_factor
+    dv, ds, a, sq_b = grid.dv_mps, grid.ds_m, grid.a, grid.dv_mps**2 * grid.b
     nv = grid.n_nodes
     n = grid.n_steps
     jn = [math.inf] * nv
     jn[0] = 0.0
     t0 = time.perf_counter()
     for k in range(n - 1, n - 1 - stages, -1):
-        p = float(grid.grade[k])
-        rr = float(rolling_resistance(veh, p) + gravity_force(veh, p))
+        ck = float(grid.c[k]) * dv * dv
         lo, hi = int(grid.lo[k]), int(grid.hi[k])
         nlo, nhi = int(grid.lo[k + 1]), int(grid.hi[k + 1])
         jk = [math.inf] * nv
         for i in range(lo, hi + 1):
             v = i * dv
-            resist = kd * v * v + rr
+            base = a * v * v + ck
             best = math.inf
-            cands = [(uj, v * v + 2 * ds * (uj - resist) / m) for uj in u]
+            cands = [(uj, base + sq_b * uj) for uj in u]
             for t in (nlo, nhi):
-                ul = m * ((t * dv) ** 2 - v * v) / (2 * ds) + resist
+                ul = ((t * dv) ** 2 - base) / sq_b
                 if veh.u_min_n - 0.05 <= ul <= veh.u_max_n + 0.05 and (i > 0 or t > 0):
                     cands.append((min(max(ul, veh.u_min_n), veh.u_max_n), (t * dv) ** 2))
             for uj, w in cands:

@@ -4,7 +4,8 @@ On three real routes (``urban-12km``, ``rabat-ring-14km``, ``omaha-15km``), ever
 evaluated on one model (``planning/optimum.py``):
 
 - the default DP (ds 10 m, dv 0.1 m/s, 61 inputs, the paper's cost) at the paper's two
-  gammas and its solve time;
+  gammas and its solve time, in each of dp.py's stage models (``eq11``, the default, and
+  ``mean``; every level of the refinement in the same model);
 - at its trip time (matched within 0.1 %), the energy-optimal plan (gamma = 0, a time
   weight) on the default grid and on each refinement level: the gap to the finest level
   (``gap_pct``), split into what the paper's tracking cost gives up at that trip time
@@ -37,6 +38,7 @@ FRONT_GAMMAS = (0.1, 1.0, 3.0, 10.0, 30.0, 100.0, 1000.0)
 # log-spaced, denser than the gammas: the fast end of the front bends sharply
 FRONT_TIME_WEIGHTS = tuple(float(w) for w in np.geomspace(2e3, 1e6, 13).round(-2))
 GAP_MAX_PCT = 1.0
+STAGE_MODELS: tuple[dp.StageModel, ...] = ("eq11", "mean")  # dp.py's default first
 TIMING_RUNS = 3
 
 
@@ -92,48 +94,53 @@ def _front_gaps(
     return out
 
 
+def _point(inputs: Any, gamma: float, stage_model: dp.StageModel) -> dict[str, Any]:
+    """The default grid's plan of the paper's cost in ``stage_model`` against the
+    energy-optimal plans of its trip time on every level (same stage model)."""
+    grid = optimum.grid_for(inputs.route, optimum.DEFAULT, inputs.grade_map, None, stage_model)
+    res, solve_s = _timed_default(grid, gamma)
+    ev = optimum.evaluate(res.plan, inputs.route, inputs.grade_map)
+    refined = optimum.refine(
+        inputs.route,
+        ev.trip_time_s,
+        (optimum.DEFAULT, *optimum.LEVELS),
+        inputs.grade_map,
+        stage_model=stage_model,
+    )
+    levels = [
+        {
+            "level": lv.label(),
+            "time_weight": m.value,
+            "solves": m.solves,
+            "trip_time_err_pct": 100.0 * m.trip_time_err,
+            "own_energy_kwh": m.result.profile.energy_kwh,
+            "default_gap_pct": optimum.energy_gap_pct(ev, m.evaluation),
+            **_ev(m.evaluation),
+        }
+        for lv, m in zip(refined.levels, refined.plans, strict=True)
+    ]
+    return {
+        "gamma": gamma,
+        "stage_model": stage_model,
+        "solve_s": solve_s,
+        "own_energy_kwh": res.profile.energy_kwh,
+        **_ev(ev),
+        "refinement": levels,
+        "last_change_pct": refined.last_change_pct,
+        "converged": refined.converged,
+        "gap_pct": optimum.energy_gap_pct(ev, refined.reference.evaluation),
+        "cost_part_pct": optimum.energy_gap_pct(ev, refined.plans[0].evaluation),
+        "grid_part_pct": optimum.energy_gap_pct(
+            refined.plans[0].evaluation, refined.reference.evaluation
+        ),
+    }
+
+
 def _route(name: str) -> dict[str, Any]:
     inputs = load_inputs(name)
     grid = optimum.grid_for(inputs.route, optimum.DEFAULT, inputs.grade_map)
     base = optimum.evaluate(dp.traffic_flow_profile(grid).plan, inputs.route, inputs.grade_map)
-    points = []
-    for g in GAMMAS:
-        res, solve_s = _timed_default(grid, g)
-        ev = optimum.evaluate(res.plan, inputs.route, inputs.grade_map)
-        refined = optimum.refine(
-            inputs.route,
-            ev.trip_time_s,
-            (optimum.DEFAULT, *optimum.LEVELS),
-            inputs.grade_map,
-        )
-        levels = [
-            {
-                "level": lv.label(),
-                "time_weight": m.value,
-                "solves": m.solves,
-                "trip_time_err_pct": 100.0 * m.trip_time_err,
-                "own_energy_kwh": m.result.profile.energy_kwh,
-                "default_gap_pct": optimum.energy_gap_pct(ev, m.evaluation),
-                **_ev(m.evaluation),
-            }
-            for lv, m in zip(refined.levels, refined.plans, strict=True)
-        ]
-        points.append(
-            {
-                "gamma": g,
-                "solve_s": solve_s,
-                "own_energy_kwh": res.profile.energy_kwh,
-                **_ev(ev),
-                "refinement": levels,
-                "last_change_pct": refined.last_change_pct,
-                "converged": refined.converged,
-                "gap_pct": optimum.energy_gap_pct(ev, refined.reference.evaluation),
-                "cost_part_pct": optimum.energy_gap_pct(ev, refined.plans[0].evaluation),
-                "grid_part_pct": optimum.energy_gap_pct(
-                    refined.plans[0].evaluation, refined.reference.evaluation
-                ),
-            }
-        )
+    points = [_point(inputs, g, sm) for sm in STAGE_MODELS for g in GAMMAS]
     default_front = _front(inputs, optimum.DEFAULT, "gamma", FRONT_GAMMAS)
     reference_front = _front(inputs, optimum.LEVELS[-1], "time", FRONT_TIME_WEIGHTS)
     paper = [
@@ -159,11 +166,15 @@ def _route(name: str) -> dict[str, Any]:
 def run(out_dir: Path, runs: int | None = None) -> dict[str, Any]:
     del runs  # deterministic: one run
     routes = [_route(r) for r in track(ROUTES, f"experiment {NAME}", unit="routes")]
-    gaps = [p["gap_pct"] for r in routes for p in r["points"]]
+    gaps = {
+        sm: [p["gap_pct"] for r in routes for p in r["points"] if p["stage_model"] == sm]
+        for sm in STAGE_MODELS
+    }
     per_12km = [p["solve_s"] * 12.0 / r["length_km"] for r in routes for p in r["points"]]
     # the solve time is reported, not judged: the bench's dp_plan figure is its measurement
     acceptance = {
-        "gap_at_most_1_pct": max(gaps) <= GAP_MAX_PCT,
+        "gap_at_most_1_pct": max(gaps[STAGE_MODELS[0]]) <= GAP_MAX_PCT,
+        **{f"gap_at_most_1_pct_{sm}": max(gaps[sm]) <= GAP_MAX_PCT for sm in STAGE_MODELS[1:]},
         "reference_converged_0.1_pct": all(p["converged"] for r in routes for p in r["points"]),
     }
     try:
@@ -184,7 +195,8 @@ def run(out_dir: Path, runs: int | None = None) -> dict[str, Any]:
         "levels": [lv.label() for lv in (optimum.DEFAULT, *optimum.LEVELS)],
         "evaluation_ds_m": optimum.EVAL_DS_M,
         "routes": routes,
-        "worst_gap_pct": max(gaps),
+        "worst_gap_pct": max(gaps[STAGE_MODELS[0]]),
+        "worst_gap_pct_by_stage_model": {sm: max(g) for sm, g in gaps.items()},
         "worst_solve_s_per_12_km": max(per_12km),
         "acceptance": acceptance,
         "png": str(png),
@@ -197,14 +209,15 @@ def render(result: dict[str, Any]) -> str:
     lines = [
         f"default DP ({result['default_grid']}) against the energy-optimal plan of its trip "
         f"time on {' -> '.join(result['levels'])}, all on the {result['evaluation_ds_m']} m model",
-        f"{'route':<16} {'gamma':>5} {'solve [s]':>9} {'kWh':>7} {'min':>6} {'gap %':>6} "
-        f"{'cost %':>6} {'grid %':>6}  {'energy-optimal by level [kWh]':<36} {'last %':>6}",
+        f"{'route':<16} {'model':<5} {'gamma':>5} {'solve [s]':>9} {'kWh':>7} {'min':>6} "
+        f"{'gap %':>6} {'cost %':>6} {'grid %':>6}  {'energy-optimal by level [kWh]':<36} "
+        f"{'last %':>6}",
     ]
     for r in result["routes"]:
         for p in r["points"]:
             e = " ".join(f"{lv['energy_kwh']:.4f}" for lv in p["refinement"])
             lines.append(
-                f"{r['route']:<16} {p['gamma']:>5g} {p['solve_s']:>9.3f} "
+                f"{r['route']:<16} {p['stage_model']:<5} {p['gamma']:>5g} {p['solve_s']:>9.3f} "
                 f"{p['energy_kwh']:>7.4f} {p['trip_time_min']:>6.2f} {p['gap_pct']:>+6.2f} "
                 f"{p['cost_part_pct']:>+6.2f} {p['grid_part_pct']:>+6.2f}  {e:<36} "
                 f"{p['last_change_pct']:>6.3f}"

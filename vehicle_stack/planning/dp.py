@@ -7,8 +7,26 @@ The paper's problem (Eqs. 11-13), in distance s along the route:
                                                           - F_rolling(p_k) - F_gravity(p_k)
          v_lo,k <= v_k <= v_hi,k,   u_min <= u_k <= u_max,   v_0 = v_N = 0
 
-with u_p = max(u, 0), the forces of ``vehicle.py`` and the grade p_k at stage k (the grade
-at the start of the step, like the drag speed: Eq. 11 as written).
+with u_p = max(u, 0) and the forces of ``vehicle.py``.
+
+Stage model (``stage_model``)
+    ``"eq11"`` (the default): Eq. 11 as written, the grade p_k at the stage and the drag at
+    v_k standing for the whole step; first order in ds. ``"mean"``: the same form (v_{k+1}^2
+    affine in v_k^2 and u, so the same tables and solve time) with p_k the step's mean
+    grade over [s_k, s_k+1] (the integral of the map's piecewise linear grade: the gravity
+    work of the step is exact) and the drag billed at the mean of v^2 over the step,
+    k (v_k^2 + v_{k+1}^2) / 2 (``step_model``); with v^2 linear in s over the step, the
+    step's input is then the mean of the input the road needs along it.
+    Measured against the converged optimum (docs/planner.md, "The converged optimum"):
+    ``"mean"`` brings the default DP within 1 % of it at gamma = 0.1 on the three routes
+    (+0.2 to +0.7 %, against +0.3 to +1.1 %) and shrinks the gap at gamma = 10 (+1.8 to
+    +2.2 %, against +2.3 to +2.5 %; the rest is the paper's tracking term); the mean grade
+    is what matters, the drag at the mean of v^2 moves the energy by 0.05 % and the exact
+    solution of the v^2 dynamics with quadratic drag by the same to four digits. It is not
+    the default: on the closed-loop test stretch of urban-12km its gamma = 10 plan brakes
+    into the stop at 1720 m, on a 5 % descent, at -2855 N in the last step (-2621 N with
+    "eq11"), the MPC stops 5 m short and the stretch's tracking RMSE is 0.83 m/s (0.36);
+    on three other 1.2 km stretches it is equal or lower (tests/sim/test_closed_loop.py).
 
 Discretization
     Stages s_k = s_0 + k ds for k = 0..N, N = ceil(L / ds) (ds is shortened to L / N so
@@ -91,6 +109,7 @@ from vehicle_stack.planning.route import Route
 Array = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 PowerSpeed = Literal["mean", "start"]
+StageModel = Literal["eq11", "mean"]
 
 KMH_PER_MPS = 3.6
 EPS_NODE = 1e-4  # a speed this close to a node (in node units) is the node
@@ -105,8 +124,9 @@ class StageGrid:
     """The discretized route: stages, bounds after give-way, and the step dynamics.
 
     In node units (speed / dv) the dynamics of the step from stage k is
-    ``P^2 = a i^2 + beta(u) + c_k`` with ``a = 1 - 2 ds k_drag / m``,
-    ``beta(u) = 2 ds u / (m dv^2)`` and ``c_k = -2 ds (F_rolling + F_gravity)(p_k) / (m dv^2)``.
+    ``P^2 = a i^2 + b u + c_k`` with ``(a, f) = step_model(vehicle, ds)``,
+    ``b = 2 f ds / (m dv^2)`` and ``c_k = -2 f ds (F_rolling + F_gravity)(p_k) / (m dv^2)``,
+    p_k the grid's grade of the step (module docstring, "Stage model").
     """
 
     s_m: Array  # stage positions, N + 1
@@ -114,22 +134,19 @@ class StageGrid:
     dv_mps: float
     v_max_mps: Array  # the route's upper bound at each stage (the cost's v_max)
     v_min_mps: Array  # the route's lower bound at each stage
-    grade: Array  # grade p at each stage (for the step that starts there)
+    grade: Array  # grade of the step that starts at each stage (point or mean: stage_model)
     lo: IntArray  # feasible speed nodes lo[k]..hi[k] at stage k
     hi: IntArray
     a: float
     c: Array  # c_k, N values (one per step)
     n_nodes: int  # speed nodes 0..n_nodes-1
     vehicle: VehicleParams
+    b: float  # b per newton: 2 f ds / (m dv^2)
+    stage_model: StageModel
 
     @property
     def n_steps(self) -> int:
         return int(self.s_m.size - 1)
-
-    @property
-    def b(self) -> float:
-        """beta per newton: 2 ds / (m dv^2)."""
-        return 2.0 * self.ds_m / (self.vehicle.mass_kg * self.dv_mps**2)
 
     @property
     def v_lo_mps(self) -> Array:
@@ -208,13 +225,17 @@ def stage_grid(
     grade_map: GradeMap | None = None,
     ds_m: float = 10.0,
     dv_mps: float = 0.1,
+    stage_model: StageModel = "eq11",
 ) -> StageGrid:
     """Discretize a route and compute the bounds the planner enforces (module docstring).
 
     The grade comes from ``grade_map`` if given, else from the route's ``grade`` column,
-    else the road is flat. Raises InputError when the limits cannot drive the route.
+    else the road is flat. ``stage_model`` is the step dynamics (module docstring, "Stage
+    model"). Raises InputError when the limits cannot drive the route.
     """
     veh = vehicle if vehicle is not None else VehicleParams()
+    if stage_model not in ("eq11", "mean"):
+        raise InputError(f"stage_model must be 'eq11' or 'mean', got {stage_model!r}")
     for name, val in (("ds", ds_m), ("dv", dv_mps)):
         if not (math.isfinite(val) and val > 0.0):
             raise InputError(f"{name} must be a positive number, got {val!r}")
@@ -245,15 +266,42 @@ def stage_grid(
             f"route: v_max is 0 at two consecutive stages (s = {s[both[0]]:.1f} m and "
             f"{s[both[0] + 1]:.1f} m): the car cannot cover that step"
         )
-    m = veh.mass_kg
-    a = 1.0 - 2.0 * ds * veh.drag_factor / m
+    a, f = step_model(veh, ds, stage_model)
     if not a > 0.0:
-        raise InputError(f"ds = {ds_m} m is too long for the drag model (1 - 2 ds k / m <= 0)")
+        raise InputError(f"ds = {ds_m} m is too long for the drag model (a <= 0)")
+    if stage_model == "mean":
+        grade[:-1] = mean_grade(route, grade_map, s)
+    m = veh.mass_kg
     resist = rolling_resistance(veh, grade[:-1]) + gravity_force(veh, grade[:-1])
-    c = -2.0 * ds * resist / (m * dv_mps**2)
-    b = 2.0 * ds / (m * dv_mps**2)
+    c = -2.0 * f * ds * resist / (m * dv_mps**2)
+    b = 2.0 * f * ds / (m * dv_mps**2)
     lo, hi = _bounds(s, cap, v_min, a, b, c, veh, dv_mps)
-    return StageGrid(s, ds, dv_mps, v_max, v_min, grade, lo, hi, a, c, top + 1, veh)
+    return StageGrid(s, ds, dv_mps, v_max, v_min, grade, lo, hi, a, c, top + 1, veh, b, stage_model)
+
+
+def step_model(veh: VehicleParams, ds: float, stage_model: StageModel) -> tuple[float, float]:
+    """(a, f) of the step dynamics w_next = a w + f 2 ds (u - R) / m, w = v^2, q = ds k / m.
+
+    ``"eq11"``: the drag at v_k, ``a = 1 - 2 q``, ``f = 1``. ``"mean"``: the drag at the
+    mean of v^2 over the step, k (w + w_next) / 2 (trapezoid: exact when v^2 is linear in
+    s, as constant force makes it), ``a = (1 - q) / (1 + q)``, ``f = 1 / (1 + q)``.
+    R is the rolling and gravity force of the grid's grade of the step.
+    """
+    q = ds * veh.drag_factor / veh.mass_kg
+    if stage_model == "eq11":
+        return 1.0 - 2.0 * q, 1.0
+    return (1.0 - q) / (1.0 + q), 1.0 / (1.0 + q)
+
+
+def mean_grade(route: Route, grade_map: GradeMap | None, s: Array) -> Array:
+    """Mean of the grade over each step [s_k, s_k+1] (N values): the integral of the
+    piecewise linear grade (``stage_grade`` at the stages and the knots between them)."""
+    knots = grade_map.s_m if grade_map is not None else route.s_m
+    pts = np.union1d(s, knots[(knots > s[0]) & (knots < s[-1])])
+    g = stage_grade(route, grade_map, pts)
+    cum = np.concatenate(([0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(pts))))
+    at = np.interp(s, pts, cum)
+    return np.asarray(np.diff(at) / np.diff(s), dtype=np.float64)
 
 
 def _reach(i: float, a: float, bmin: float, bmax: float, ck: float) -> tuple[float, float]:
@@ -601,12 +649,14 @@ def _forward(
 
 # ---------------------------------------------------------------------- accounting
 def step_inputs(grid: StageGrid, v: Array) -> Array:
-    """The input of each step that takes v[k] to v[k+1] under Eq. 11 (N values, N)."""
-    return inputs_along(grid.vehicle, grid.ds_m, grid.grade, v)
+    """The input of each step that takes v[k] to v[k+1] in the grid's stage model (N values)."""
+    i = v / grid.dv_mps
+    return _landing_u(grid, i[:-1], i[1:], grid.c)
 
 
 def inputs_along(veh: VehicleParams, ds: float, grade: Array, v: Array) -> Array:
-    """Eq. 11 solved for u on stages every ds with these speeds and grades (N values)."""
+    """Eq. 11 as written (drag at v_k, grade p_k) solved for u on stages every ds with
+    these speeds and grades (N values): optimum.evaluate's model on its fine stages."""
     resist = veh.drag_factor * v[:-1] ** 2
     resist = resist + rolling_resistance(veh, grade[:-1]) + gravity_force(veh, grade[:-1])
     out: Array = veh.mass_kg * (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * ds) + resist
@@ -663,26 +713,24 @@ def traffic_flow_profile(
     the same model and accounting as the plan (``cost`` is its objective for ``gamma``).
     """
     veh = grid.vehicle
-    ds, m = grid.ds_m, veh.mass_kg
     n = grid.n_steps
     cap = grid.v_max_mps.copy()
     cap[0] = cap[-1] = 0.0
-    kd = veh.drag_factor
-    resist = (
-        rolling_resistance(veh, grid.grade[:-1]) + gravity_force(veh, grid.grade[:-1])
-    ).tolist()
+    # the stage model in m/s: v_next^2 = a v^2 + dv^2 (b u + c_k)
+    scale = grid.dv_mps**2
+    a = grid.a
+    wmax, wmin = scale * grid.b * veh.u_max_n, scale * grid.b * veh.u_min_n
+    cw = (scale * grid.c).tolist()
     capl = cap.tolist()
-    a = 1.0 - 2.0 * ds * kd / m
-    gmax, gmin = 2.0 * ds * veh.u_max_n / m, 2.0 * ds * veh.u_min_n / m
     fwd = [0.0] * (n + 1)
     for k in range(n):
-        w = a * fwd[k] ** 2 + gmax - 2.0 * ds * resist[k] / m
+        w = a * fwd[k] ** 2 + wmax + cw[k]
         if w <= 0.0:
             raise InputError(f"route: u_max cannot keep the car moving at s = {grid.s_m[k]:.1f} m")
         fwd[k + 1] = min(capl[k + 1], math.sqrt(w))
     bwd = [0.0] * (n + 1)
     for k in range(n - 1, -1, -1):
-        w = (bwd[k + 1] ** 2 - gmin + 2.0 * ds * resist[k] / m) / a
+        w = (bwd[k + 1] ** 2 - wmin - cw[k]) / a
         bwd[k] = min(capl[k], math.sqrt(w) if w > 0.0 else 0.0)
     v = np.minimum(np.asarray(fwd), np.asarray(bwd))
     v[0] = v[-1] = 0.0
@@ -709,9 +757,10 @@ def plan_route(
     dv_mps: float = 0.1,
     n_inputs: int = 61,
     power_speed: PowerSpeed = "mean",
+    stage_model: StageModel = "eq11",
 ) -> DPResult:
     """stage_grid + solve."""
     _check_gamma(gamma)
     _inputs(vehicle or VehicleParams(), n_inputs)
-    grid = stage_grid(route, vehicle, grade_map, ds_m, dv_mps)
+    grid = stage_grid(route, vehicle, grade_map, ds_m, dv_mps, stage_model)
     return solve(grid, gamma, n_inputs, power_speed)

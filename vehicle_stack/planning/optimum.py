@@ -5,10 +5,12 @@ a finite input set). Its converged optimum is the limit of the same solver as th
 refined: ``refine`` solves a sequence of ``Level`` s, each finer in ds, dv and inputs, and
 reports how much the energy moves between the last two.
 
-One model for every plan. A plan's own energy is that of its own grid's model (Eq. 11
-with the drag at the step's start speed and the grade at its start), which is first-order
-in ds: the same speeds cost about 1.5 % more on a 2 m model than on the 10 m model they
-were planned on (urban-12km, gamma = 10). Plans of different grids are therefore compared
+One model for every plan. A plan's own energy is that of its own grid's model (by
+default Eq. 11 with the drag at the step's start speed and the grade at its start), which
+is first-order in ds: the same speeds cost about 1.5 % more on a 2 m model than on the
+10 m model they were planned on (urban-12km, gamma = 10); ``dp``'s ``stage_model="mean"``
+(the step's mean grade) halves that, and what is left is mostly the positive part of
+inputs that change sign within a coasting step. Plans of different grids are therefore compared
 by ``evaluate``: the speeds of each step are taken at constant force (v^2 linear in s, the
 step dynamics of Eq. 11), and the inputs, energy and trip time recomputed with the same
 forces on stages of ``EVAL_DS_M`` (0.25 m), where halving the step moves the energy by
@@ -134,8 +136,9 @@ def grid_for(
     level: Level,
     grade_map: GradeMap | None = None,
     vehicle: VehicleParams | None = None,
+    stage_model: dp.StageModel = "eq11",
 ) -> dp.StageGrid:
-    return dp.stage_grid(route, vehicle, grade_map, level.ds_m, level.dv_mps)
+    return dp.stage_grid(route, vehicle, grade_map, level.ds_m, level.dv_mps, stage_model)
 
 
 def evaluate(
@@ -181,6 +184,7 @@ def match_trip_time(
     vehicle: VehicleParams | None = None,
     tol: float = MATCH_TOL,
     weight: Weight = "time",
+    stage_model: dp.StageModel = "eq11",
 ) -> Matched:
     """The plan on ``level`` whose evaluated trip time is within ``tol`` of ``target_s``.
 
@@ -194,7 +198,7 @@ def match_trip_time(
         raise InputError(f"target trip time must be > 0 s, got {target_s!r}")
     if not (math.isfinite(value0) and value0 > 0.0):
         raise InputError(f"the start weight must be > 0, got {value0!r}")
-    grid = grid_for(route, level, grade_map, vehicle)
+    grid = grid_for(route, level, grade_map, vehicle, stage_model)
     solves = 0
 
     def at(log_w: float) -> tuple[float, Matched]:
@@ -252,13 +256,16 @@ def refine(
     vehicle: VehicleParams | None = None,
     tol: float = MATCH_TOL,
     value0: float = TIME_WEIGHT0,
+    stage_model: dp.StageModel = "eq11",
 ) -> Refinement:
     """Each level's energy-optimal plan at evaluated trip time ``target_s`` (each level's
-    time weight starts the next level's search)."""
+    time weight starts the next level's search), all in ``stage_model``."""
     plans: list[Matched] = []
     value = value0
     for level in levels:
-        m = match_trip_time(route, level, target_s, value, grade_map, vehicle, tol)
+        m = match_trip_time(
+            route, level, target_s, value, grade_map, vehicle, tol, stage_model=stage_model
+        )
         plans.append(m)
         value = m.value
     return Refinement(tuple(levels), tuple(plans))
