@@ -9,8 +9,8 @@ One model for every plan. A plan's own energy is that of its own grid's model (b
 default Eq. 11 with the drag at the step's start speed and the grade at its start), which
 is first-order in ds: the same speeds cost about 1.5 % more on a 2 m model than on the
 10 m model they were planned on (urban-12km, gamma = 10); ``dp``'s ``stage_model="mean"``
-(the step's mean grade) halves that, and what is left is mostly the positive part of
-inputs that change sign within a coasting step. Plans of different grids are therefore compared
+(the step's mean grade) brings that to 1.1 %, what is left being mostly the positive part
+of inputs that change sign within a coasting step. Plans of different grids are therefore compared
 by ``evaluate``: the speeds of each step are taken at constant force (v^2 linear in s, the
 step dynamics of Eq. 11), and the inputs, energy and trip time recomputed with the same
 forces on stages of ``EVAL_DS_M`` (0.25 m), where halving the step moves the energy by
