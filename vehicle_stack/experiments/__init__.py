@@ -48,6 +48,9 @@ EXPERIMENTS: dict[str, Experiment] = {
         "map assess's predicted sigma after 1 km against 20 simulated outages' RMSE",
         seeds=True,
     ),
+    "dp-optimum": Experiment(
+        "dp_optimum", "DP planner against its converged optimum: energy gap, solve time, fronts"
+    ),
     "outage": Experiment(
         "outage",
         "GPS lost at a known position: map-aided vs velocity integration, 1-3 km",
