@@ -238,7 +238,8 @@ def test_rejection_reasons_in_the_docs_are_the_codes() -> None:
 
     root = Path(__file__).resolve().parents[1]
     code = "".join(
-        (root / "vehicle_stack" / f).read_text() for f in ("can/codec.py", "can/rx_checks.py")
+        (root / "vehicle_stack" / f).read_text()
+        for f in ("can/codec.py", "can/rx_checks.py", "can/frame_reader.py")
     )
     reasons = {
         word
