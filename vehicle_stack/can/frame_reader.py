@@ -105,7 +105,7 @@ def receiver(messages: Iterable[RxMessage], other: Receiver) -> Receiver:
         ids.append(rx.frame_id)
         kind = "extended" if rx.is_extended else "not extended"
         branches += [
-            f"    if frame_id == 0x{rx.frame_id:x} and {kind}:  # {rx.name}",
+            f"    if frame_id == 0x{rx.frame_id:x} and {kind}:  # {rx.name!r}",
             "        data = frame.data",
             f"        if len(data) != {rx.length}:",
             "            return other(frame, checks)",
@@ -189,7 +189,7 @@ def _body(rx: RxMessage, tag: str) -> _Body | None:
         expr = _signal_expr(sig, words[sig.big_endian], 8 * n)
         if expr is None:
             return None
-        lines.append(f"    v{i} = {expr}  # {sig.name}")
+        lines.append(f"    v{i} = {expr}  # {sig.name!r}")
         variables[sig.name] = (f"v{i}", sig)
     ck, ctr, fn = rx.checksum, rx.counter, rx.checksum_fn
     if fn is not None and ck is not None:
