@@ -231,7 +231,7 @@ def test_real_obd_and_imu_frames_decode_with_every_frame_accounted(codec: Codec)
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in PROFILE_DIR.glob("*.toml")))
 def test_input_limits_flag_the_obd_speed_only(name: str) -> None:
-    limits = Codec(load_profile(name)).input_limits()
+    limits = Codec(load_profile(name)).input_limits().as_dict()
     if name == "canedge_obd":
         assert limits == {
             "wheel_speed_rate_hz": 2.0,

@@ -74,6 +74,27 @@ class RxMessage:
         object.__setattr__(self, "read", reader(self))
 
 
+@dataclass(frozen=True)
+class InputLimits:
+    """``Codec.input_limits``: the profile's wheel-speed rate (None: not known), the step
+    of one raw count of the wheel speed and of the acceleration, and which of them fall
+    short (``degraded``)."""
+
+    wheel_speed_rate_hz: float | None
+    wheel_speed_step_mps: float
+    accel_step_mps2: float
+    degraded: tuple[str, ...]
+
+    def as_dict(self) -> dict[str, object]:
+        """The replay JSON's ``input_limits`` (``degraded`` as a list)."""
+        return {
+            "wheel_speed_rate_hz": self.wheel_speed_rate_hz,
+            "wheel_speed_step_mps": self.wheel_speed_step_mps,
+            "accel_step_mps2": self.accel_step_mps2,
+            "degraded": list(self.degraded),
+        }
+
+
 class Codec:
     """Decode the profile's messages into measurements; encode the stack's own messages."""
 
@@ -306,7 +327,7 @@ class Codec:
         speed = math.nan if ref.speed is None else values[ref.speed]
         return ReferencePosition(t, values[ref.distance], speed, valid)
 
-    def input_limits(self) -> dict[str, object]:
+    def input_limits(self) -> InputLimits:
         """The profile's speed and acceleration as the bus gives them: the wheel-speed rate
         (profile, else DBC cycle time), the step of one raw count of each in m/s and
         m/s^2, and ``degraded``: which of them falls short (``MIN_WHEEL_RATE_HZ``,
@@ -326,12 +347,9 @@ class Codec:
             degraded.append("wheel_speed_step")
         if accel_step > MAX_ACCEL_STEP_MPS2:
             degraded.append("accel_step")
-        return {
-            "wheel_speed_rate_hz": rate if math.isfinite(rate) else None,
-            "wheel_speed_step_mps": speed_step,
-            "accel_step_mps2": accel_step,
-            "degraded": degraded,
-        }
+        return InputLimits(
+            rate if math.isfinite(rate) else None, speed_step, accel_step, tuple(degraded)
+        )
 
     def encode(self, name: str, values: dict[str, float], counter: int = 0) -> bytes:
         """Encode one message of the profile's DBC with its counter and checksum.

@@ -17,22 +17,20 @@ def sensor_spec(profile: Profile) -> SensorSpec:
     a profile that names no rate for either is bad input."""
     codec = Codec(profile)
     limits = codec.input_limits()
-    wheel_rate = limits["wheel_speed_rate_hz"]
+    wheel_rate = limits.wheel_speed_rate_hz
     imu_rate = codec.rate_hz(profile.acceleration.message, math.nan)
-    if not isinstance(wheel_rate, float) or not imu_rate > 0.0:
+    if wheel_rate is None or not imu_rate > 0.0:
         raise InputError(
             f"profile {profile.name}: no rate for its wheel speeds or acceleration (give "
             "rate_hz under [messages.NAME], or a cycle time in the DBC)"
         )
     ws = profile.wheel_speeds
-    degraded = limits["degraded"]
-    assert isinstance(degraded, list)
     return SensorSpec(
         profile.name,
         wheel_rate,
         imu_rate,
-        float(limits["wheel_speed_step_mps"]),  # type: ignore[arg-type]
-        float(limits["accel_step_mps2"]),  # type: ignore[arg-type]
+        limits.wheel_speed_step_mps,
+        limits.accel_step_mps2,
         len({ws.fl, ws.fr, ws.rl, ws.rr}),
-        tuple(degraded),
+        limits.degraded,
     )

@@ -97,8 +97,7 @@ def grade_unresolved(codec: Codec) -> list[str]:
     below 10 Hz or its step above 0.1 m/s (``Codec.input_limits``). At 2 Hz in 1 km/h
     steps d(speed)/dt jumps by 0.56 m/s^2 from one count, more than a 5 % grade's whole
     effect on the accelerometer (docs/real-logs.md)."""
-    degraded = codec.input_limits()["degraded"]
-    assert isinstance(degraded, list)
+    degraded = codec.input_limits().degraded
     return [flag for flag in GRADE_UNRESOLVED if flag in degraded]
 
 

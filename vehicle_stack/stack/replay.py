@@ -233,7 +233,7 @@ def run_replay(
     result: dict[str, Any] = {
         "log": str(inputs.log),
         "profile": inputs.profile,
-        "input_limits": codec.input_limits(),
+        "input_limits": codec.input_limits().as_dict(),
         "inputs": inputs.files,
         "frames": pipeline.frames,
         "frames_used": pipeline.used,

@@ -41,10 +41,8 @@ def _grade_off_line(pipeline: Pipeline) -> str:
     if not why:
         return 'grade map not used: estimator.grade_fixes = "off"; velocity integration'
     limits = codec.input_limits()
-    rate = limits["wheel_speed_rate_hz"]
-    step = limits["wheel_speed_step_mps"]
-    assert isinstance(step, float)
-    rate_text = f"{rate:g} Hz" if isinstance(rate, float) else "an unknown rate"
+    rate, step = limits.wheel_speed_rate_hz, limits.wheel_speed_step_mps
+    rate_text = "an unknown rate" if rate is None else f"{rate:g} Hz"
     return (
         f"grade map not used: wheel speed {codec.profile.wheel_speeds.message} at "
         f"{rate_text} in {step:.2f} m/s steps does not resolve the grade "
