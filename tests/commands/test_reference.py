@@ -128,6 +128,12 @@ def test_the_estimator_starts_at_the_first_valid_fix(drive: Drive, tmp_path: Pat
     assert info["start_s"] == pytest.approx(drive.s[40])
     assert r["ekf"]["n"] == len(drive.t) - 41  # the start fix itself is not evaluated
     assert r["dead_reckoning"]["rmse_m"] < 1.0
+    # the GPS lost at that fix: the matcher's window grows from it (grow = "auto"), which a
+    # run started at --start-s does not do
+    grows = f"window grows from the reference's first fix (s = {drive.s[40]:.1f} m"
+    assert any(line.startswith(grows) for line in r["ran"]["lines"]), r["ran"]["lines"]
+    at_start_s = drive.replay("--reference", str(ref), "--start-s", "0")
+    assert not any("window grows" in line for line in at_start_s["ran"]["lines"])
 
 
 def test_a_lat_lon_reference_is_projected_onto_the_map_s_s(drive: Drive, tmp_path: Path) -> None:

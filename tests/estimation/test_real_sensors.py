@@ -5,14 +5,17 @@ quantization, and from a known start the matcher's window grows from it."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tests.estimation_sim import hilly_map
+from vehicle_stack.config import load_config
+from vehicle_stack.errors import InputError
 from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.estimation.estimator_config import EstimatorConfig
-from vehicle_stack.estimation.map_matching import GradeProfileMatcher, MatchConfig
+from vehicle_stack.estimation.map_matching import GradeProfileMatcher, MatchConfig, resolve_grow
 from vehicle_stack.estimation.noise import WhiteNoiseMonitor
 from vehicle_stack.model.vehicle import G
 
@@ -48,12 +51,17 @@ def test_the_noise_of_a_quantized_speed_is_at_least_its_quantization() -> None:
     assert 0.015 < fine.std < 0.025
 
 
-def test_from_a_known_start_the_window_grows_and_finds_scale_and_position() -> None:
+@pytest.mark.parametrize("map_grade_std", [0.0, MatchConfig().map_grade_std])
+def test_from_a_known_start_the_window_grows_and_finds_scale_and_position(
+    map_grade_std: float,
+) -> None:
     """A 1 % short odometer over 400 m of road from a known start: the growing window's
     fix gives the position to a metre and eps to 0.25 %, long before a sliding window of
     800 m is full."""
     gm = hilly_map()
-    matcher = GradeProfileMatcher(gm, MatchConfig(grow=True, map_grade_std=0.0))  # an exact map
+    # an exact map, stated so or stated as 2 m elevation data (the fit's residual shows the
+    # map is better than stated: the stated accuracy does not floor the fix)
+    matcher = GradeProfileMatcher(gm, MatchConfig(grow=True, map_grade_std=map_grade_std))
     s0, eps = 500.0, -0.01
     matcher.start_at(s0)
     fix, s_fix = None, math.nan
@@ -69,9 +77,10 @@ def test_from_a_known_start_the_window_grows_and_finds_scale_and_position() -> N
 
 
 def test_an_uninformative_growing_window_gives_no_fix_and_hands_over() -> None:
-    """A map stated to be off by 3 % of grade: the growing window never knows eps better
-    than its prior, so it gives no fix; once the sliding window is full the sliding fixes
-    take over, on their own schedule (as without ``grow``)."""
+    """A map off by 3 % of grade, as stated and as the fit's residual shows (a 3 % wave of
+    120 m the map lacks): the growing window never knows eps better than its prior, so it
+    gives no fix; once the sliding window is full the sliding fixes take over, on their own
+    schedule (as without ``grow``)."""
     gm = hilly_map()
     matcher = GradeProfileMatcher(gm, MatchConfig(grow=True, map_grade_std=0.03))
     s0, eps = 500.0, -0.01
@@ -79,7 +88,8 @@ def test_an_uninformative_growing_window_gives_no_fix_and_hands_over() -> None:
     fixes = []
     for odo in np.arange(s0, s0 + 900.0, 2.0):
         s_true = s0 + (odo - s0) / (1.0 + eps)
-        matcher.add(float(odo), math.asin(float(gm.grade_at(s_true))) + 0.02)
+        wave = 0.03 * math.sqrt(2.0) * math.sin(2.0 * math.pi * s_true / 120.0)
+        matcher.add(float(odo), math.asin(float(gm.grade_at(s_true))) + 0.02 + wave)
         if matcher.due() and matcher.growing:
             fixes.append(matcher.match_from_start(float(odo), s0, 0.5, 0.0, 0.01))
         if odo - s0 == 780.0:
@@ -87,3 +97,25 @@ def test_an_uninformative_growing_window_gives_no_fix_and_hands_over() -> None:
     assert fixes and all(f is None for f in fixes)
     assert matcher.rejected["uninformative"] == len(fixes)
     assert not matcher.growing and matcher.due()  # the sliding window's first fix is due
+
+
+def test_grow_auto_is_on_only_at_a_gnss_fix_and_a_bad_value_is_an_error(tmp_path: Path) -> None:
+    """``grow = "auto"`` (the default) resolves on at a start from a reference's fix, off
+    otherwise; true and false stay as given; any other word is an InputError naming it."""
+    auto = MatchConfig()
+    assert auto.grow == "auto"
+    assert resolve_grow(auto, at_fix=True).grow is True
+    assert resolve_grow(auto, at_fix=False).grow is False
+    assert resolve_grow(MatchConfig(grow=False), at_fix=True).grow is False
+    assert resolve_grow(MatchConfig(grow=True), at_fix=False).grow is True
+    matcher = GradeProfileMatcher(hilly_map(), auto)  # unresolved: no growing window
+    matcher.start_at(100.0)
+    assert matcher.origin is None
+    for value, ok in (("true", True), ('"auto"', True), ('"sometimes"', False)):
+        path = tmp_path / "c.toml"
+        path.write_text(f"[estimator.matching]\ngrow = {value}\n")
+        if ok:
+            assert load_config(path).estimator.matching.grow in (True, "auto")
+        else:
+            with pytest.raises(InputError, match="grow must be true, false or"):
+                load_config(path)

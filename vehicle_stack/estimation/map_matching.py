@@ -33,8 +33,10 @@ correlation) times the priors of eps and delta gives the posterior of (s now, ep
 least ``grow_min_gain`` times better than the prior's std (before that, the posterior is
 the prior moved by the map's error, which made the bundled drives' first kilometres
 worse); if none has been taken by the time the sliding window is full, the sliding fixes
-take over there, as without ``grow``. Otherwise after ``grow_max_m``. Off by default
-(on, the hilly seeds' mean RMSE rose by 0.1-0.2 m; ``experiment outage`` turns it on).
+take over there, as without ``grow``. Otherwise after ``grow_max_m``. By default
+(``"auto"``, :func:`resolve_grow`) on only where the start is a GNSS fix (a run's
+``--reference``): on for a drive from its route's start, the hilly seeds' mean RMSE rose by
+0.1-0.2 m; ``experiment outage`` turns it on.
 Pure numpy: arrays in, a fix out.
 """
 
@@ -42,7 +44,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -50,6 +52,9 @@ import numpy.typing as npt
 from vehicle_stack.maps.grade_map import GradeMap
 
 Array = npt.NDArray[np.float64]
+
+
+GROW_AUTO = "auto"
 
 
 @dataclass(frozen=True)
@@ -69,9 +74,10 @@ class MatchConfig:
     # map that is the road itself, as in the paper's simulation)
     detrend: bool = True
     # from a known start: the window grows from it, fixes of (s, eps) from min_window_m
-    # (module docstring: taken only when informative, else the sliding fixes from window_m;
-    # off by default, on in experiment outage)
-    grow: bool = False
+    # (module docstring: taken only when informative, else the sliding fixes from window_m).
+    # "auto": on when the start is a GNSS fix, the GPS lost there (a run's --reference,
+    # without --start-s: resolve_grow), off otherwise; experiment outage sets it on
+    grow: bool | str = GROW_AUTO
     min_window_m: float = 200.0
     grow_max_m: float = 3000.0  # the growing window's longest (then the sliding fixes)
     grow_every_m: float = 100.0
@@ -84,11 +90,24 @@ class MatchConfig:
     grow_min_gain: float = 0.8
 
     def __post_init__(self) -> None:
+        if isinstance(self.grow, str) and self.grow != GROW_AUTO:
+            raise ValueError(f'grow must be true, false or "{GROW_AUTO}", not {self.grow!r}')
         for name, value in vars(self).items():
-            if not isinstance(value, bool) and not value >= 0.0:
+            if not isinstance(value, bool | str) and not value >= 0.0:
                 raise ValueError(f"{name} must be >= 0")
         if not self.spacing_m > 0.0 or self.window_m < 4.0 * self.spacing_m:
             raise ValueError("spacing_m must be > 0 and window_m at least 4 spacings")
+
+
+def resolve_grow(config: MatchConfig, at_fix: bool) -> MatchConfig:
+    """``grow = "auto"`` made definite: on when the known start is a GNSS fix (``at_fix``:
+    the paper's use case, the GPS lost at that fix, where the first kilometre has nothing but
+    the odometer before a sliding window fills), off otherwise (a drive from its route's
+    start, whose long sliding-window fixes the growing window's handover costs: hilly seeds
+    1-10 fed directly, mean RMSE 3.40 m without it, 3.63 m with it)."""
+    if config.grow != GROW_AUTO:
+        return config
+    return replace(config, grow=at_fix)
 
 
 @dataclass(frozen=True)
@@ -123,7 +142,7 @@ class GradeProfileMatcher:
 
     def start_at(self, s_odo: float) -> None:
         """The position at odometer s_odo is known (the start): the window grows from it."""
-        if self.config.grow:
+        if self.config.grow is True:  # "auto" unresolved: off (resolve_grow)
             self.origin = s_odo
             self.anchored = False
 
@@ -274,8 +293,14 @@ class GradeProfileMatcher:
         # whole posterior is widened until the position's variance reaches that floor
         slope = self._centre(np.gradient(profile[k], c.spacing_m)[None, :])[0]
         info = float(slope @ slope)
+        # The map's grade error there is the smaller of its stated accuracy and the fit's
+        # own RMS residual (map error and sensor noise together): a map that fits to the
+        # sensors' noise is not floored at the stated 2 m elevation data's 0.8 % (an exact
+        # map, outage seeds 1-10: 0.90x of velocity integration's first-km RMSE with the
+        # stated floor, no growing fix taken; 0.44x with this one)
         if info > 0.0:
-            map_var = c.map_grade_std**2 * c.map_error_corr_m / (c.spacing_m * info)
+            map_grade_std = min(c.map_grade_std, math.sqrt(resid_var))
+            map_var = map_grade_std**2 * c.map_error_corr_m / (c.spacing_m * info)
             cov *= max(1.0, map_var / cov[0, 0])
         if cov[1, 1] > (c.grow_min_gain * eps_std) ** 2:
             self.rejected["uninformative"] += 1

@@ -24,6 +24,7 @@ from vehicle_stack.can.codec import Codec, Rejected
 from vehicle_stack.can.rx_checks import RxChecks
 from vehicle_stack.config import Config
 from vehicle_stack.estimation.estimator import Estimator
+from vehicle_stack.estimation.map_matching import resolve_grow
 from vehicle_stack.estimation.monitor import InputMonitor
 from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.messages import (
@@ -93,11 +94,14 @@ class Pipeline:
         self.ekf_errors = PositionErrors(history)
         self._status = codec.profile.status
 
-    def _new_estimator(self, s0_m: float) -> Estimator:
-        """The estimator, starting at s0_m (the config's, or a reference's first fix)."""
+    def _new_estimator(self, s0_m: float, at_fix: bool = False) -> Estimator:
+        """The estimator, starting at s0_m: the config's, or a reference's first fix
+        (``at_fix``: the matcher's ``grow = "auto"`` is then on)."""
         codec = self.codec
+        estimator = self.config.estimator
+        matching = resolve_grow(estimator.matching, at_fix)
         return Estimator(
-            dataclasses.replace(self.config.estimator, s0_m=s0_m),
+            dataclasses.replace(estimator, s0_m=s0_m, matching=matching),
             self.grade_map,
             imu_rate_hz=codec.rate_hz(codec.profile.acceleration.message, 100.0),
             wheel_rate_hz=codec.rate_hz(codec.profile.wheel_speeds.message, 50.0),
@@ -172,7 +176,7 @@ class Pipeline:
         estimator there (``Reference.starts_at``), the others are evaluated."""
         for m in reference.due(self.frame_clock):
             if reference.starts_at(m):
-                self.estimator = self._new_estimator(m.s_m)
+                self.estimator = self._new_estimator(m.s_m, at_fix=True)
             else:
                 add_reference(self.estimator, m, self.dr_errors, self.ekf_errors)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from vehicle_stack.estimation.map_matching import GROW_AUTO
 from vehicle_stack.stack.build import grade_unresolved
 from vehicle_stack.stack.pipeline import Pipeline
 
@@ -62,6 +63,19 @@ def _never_used(pipeline: Pipeline, what: str, message: str) -> str | None:
     return f"no {what}: {name} never seen in the log"
 
 
+def _growing_line(pipeline: Pipeline) -> str | None:
+    """The matcher's window grew from the reference's first fix (``grow = "auto"``)."""
+    matcher, reference = pipeline.estimator.matcher, pipeline.reference
+    auto = pipeline.config.estimator.matching.grow == GROW_AUTO
+    if not auto or matcher is None or matcher.origin is None or reference is None:
+        return None
+    assert reference.start is not None  # the estimator was restarted there
+    return (
+        f"window grows from the reference's first fix (s = {reference.start[1]:.1f} m, "
+        'the GPS lost there): estimator.matching.grow = "auto"'
+    )
+
+
 def after_run(pipeline: Pipeline) -> list[str]:
     """What did not run on this log and why, then the warnings."""
     profile = pipeline.codec.profile
@@ -75,6 +89,8 @@ def after_run(pipeline: Pipeline) -> list[str]:
         if (line := _never_used(pipeline, what, message)) is not None
     ]
     lines += missing
+    if (line := _growing_line(pipeline)) is not None:
+        lines.append(line)
     unknown = pipeline.rejected["unknown_id"]
     if pipeline.frames and unknown > UNKNOWN_SHARE * pipeline.frames:
         # a car's bus carries many messages a profile does not read; with its inputs
