@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from vehicle_stack.can.checksums import vs_crc8
-from vehicle_stack.can.codec import Codec, Rejected, RxMessage
+from vehicle_stack.can.codec import Codec, Rejected, RxMessage, signal_range
+from vehicle_stack.can.profile import load_profile
 
 MESSAGES = {
     "VS_WHEEL_SPEEDS": 0x100,
@@ -168,6 +169,30 @@ def test_values_beyond_range_are_clamped_on_encode(codec: Codec) -> None:
             expected = float(sig.maximum) if value > float(sig.maximum) else float(sig.minimum)
             assert decoded[sig_name] == pytest.approx(expected, abs=0.5 * float(sig.scale))
         assert decoded["COUNTER"] == 2
+
+
+def test_a_dbc_range_outside_the_raw_field_is_not_a_clamp() -> None:
+    """opendbc's RAV4 ``KINEMATICS.ACCEL_X`` says 0 to 65535 on a 10-bit field (physical
+    -18.375 to 18.34 m/s^2): a negative value is encoded as itself, not clamped to 0, and a
+    value past the field is clamped to the field's end; a sane DBC range still clamps."""
+    toyota = Codec(load_profile("toyota_rav4"))
+    msg = toyota.messages["KINEMATICS"]
+    sig = msg.get_signal_by_name("ACCEL_X")
+    assert (sig.minimum, sig.maximum) == (0, 65535)
+    for value, expected in (
+        (-0.5, -0.5),
+        (3.2, 3.2),
+        (-1e3, -18.375),
+        (1e3, -18.375 + 1023 * 0.03589),
+    ):
+        got = msg.decode(toyota.encode("KINEMATICS", {"ACCEL_X": value}))["ACCEL_X"]
+        assert got == pytest.approx(expected, abs=0.5 * sig.scale), value
+    ours = (
+        Codec(load_profile("vehicle_stack"))
+        .messages["VS_FORCE_CMD"]
+        .get_signal_by_name("FORCE_CMD")
+    )
+    assert signal_range(ours) == (float(ours.minimum), float(ours.maximum))
 
 
 def test_lookup_rejects_frames_by_kind(codec: Codec) -> None:

@@ -46,6 +46,26 @@ MAX_SPEED_STEP_MPS = 0.1
 MAX_ACCEL_STEP_MPS2 = 0.05
 
 
+def signal_range(sig: cantools.database.can.Signal) -> tuple[float, float]:
+    """The physical values a signal can carry: its DBC minimum and maximum where they lie
+    inside what its raw field represents, else that field's own range. opendbc writes raw
+    bounds as physical ones in places (the RAV4's ``KINEMATICS.ACCEL_X``: 0 to 65535 on a
+    10-bit field whose physical range is -18.4 to 18.3 m/s^2); clamping to those turned
+    every negative acceleration into 0."""
+    if sig.is_float:
+        lo_f = -math.inf if sig.minimum is None else float(sig.minimum)
+        return lo_f, math.inf if sig.maximum is None else float(sig.maximum)
+    half = 2 ** (sig.length - 1)
+    raw_lo, raw_hi = (-half, half - 1) if sig.is_signed else (0, 2 * half - 1)
+    lo, hi = sorted((raw_lo * sig.scale + sig.offset, raw_hi * sig.scale + sig.offset))
+    tol = abs(sig.scale) * 1e-6
+    dbc_lo = lo if sig.minimum is None else float(sig.minimum)
+    dbc_hi = hi if sig.maximum is None else float(sig.maximum)
+    if lo - tol <= dbc_lo <= dbc_hi <= hi + tol:
+        return dbc_lo, dbc_hi
+    return lo, hi
+
+
 @dataclass(frozen=True)
 class RxMessage:
     """Everything needed to check and decode one received message."""
@@ -354,19 +374,16 @@ class Codec:
     def encode(self, name: str, values: dict[str, float], counter: int = 0) -> bytes:
         """Encode one message of the profile's DBC with its counter and checksum.
 
-        Values are clamped to each signal's range first (cantools raises past it), then
-        the checksum is computed over the encoded frame and written in.
+        Values are clamped to each signal's range first (``signal_range``: cantools raises
+        past the raw field), then the checksum is computed over the encoded frame and
+        written in.
         """
         msg = self._message(name)
         checks = self._checks.get(name, MessageChecks())
         full: dict[str, float] = {}
         for sig in msg.signals:
-            v = float(values.get(sig.name, 0.0))
-            if sig.minimum is not None:
-                v = max(v, float(sig.minimum))
-            if sig.maximum is not None:
-                v = min(v, float(sig.maximum))
-            full[sig.name] = v
+            lo, hi = signal_range(sig)
+            full[sig.name] = min(max(float(values.get(sig.name, 0.0)), lo), hi)
         ctr, ck = self._tx_fields(name)
         if ctr is not None:
             ctr.assign(counter % ctr.modulo, full)
