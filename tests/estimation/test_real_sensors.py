@@ -17,6 +17,7 @@ from vehicle_stack.estimation.estimator import Estimator
 from vehicle_stack.estimation.estimator_config import EstimatorConfig
 from vehicle_stack.estimation.map_matching import GradeProfileMatcher, MatchConfig, resolve_grow
 from vehicle_stack.estimation.noise import WhiteNoiseMonitor
+from vehicle_stack.maps.grade_map import GradeMap
 from vehicle_stack.model.vehicle import G
 
 KMH = 1.0 / 3.6
@@ -119,3 +120,38 @@ def test_grow_auto_is_on_only_at_a_gnss_fix_and_a_bad_value_is_an_error(tmp_path
         else:
             with pytest.raises(InputError, match="grow must be true, false or"):
                 load_config(path)
+
+
+def _gentle_map() -> GradeMap:
+    """A road whose grade varies by only 0.5 % RMS at 70-180 m: below the 1 % a stretch
+    must carry against a 2 m elevation map's error."""
+    s = np.arange(0.0, 2001.0, 1.0)
+    grade = 0.005 * np.sin(2 * np.pi * s / 180.0) + 0.005 * np.sin(2 * np.pi * s / 70.0 + 1.0)
+    altitude = np.concatenate([[0.0], np.cumsum(0.5 * (grade[1:] + grade[:-1]))])
+    return GradeMap(s, altitude, grade)
+
+
+@pytest.mark.parametrize(("noise_rad", "fixes"), [(0.0005, True), (0.02, False)])
+def test_a_gentle_road_is_a_feature_where_the_map_fits_to_the_sensors_noise(
+    noise_rad: float, fixes: bool
+) -> None:
+    """0.5 % of grade is a feature where the fit's residual is 0.05 % (an exact map, clean
+    sensors: growing fixes), not where it is 2 % (featureless, as against the stated 1 %)."""
+    gm = _gentle_map()
+    matcher = GradeProfileMatcher(gm, MatchConfig(grow=True))
+    rng = np.random.default_rng(3)
+    s0, eps = 300.0, 0.008
+    matcher.start_at(s0)
+    got = []
+    for odo in np.arange(s0, s0 + 600.0, 2.0):
+        s_true = s0 + (odo - s0) / (1.0 + eps)
+        theta = math.asin(float(gm.grade_at(s_true))) + 0.01 + rng.normal(0.0, noise_rad)
+        matcher.add(float(odo), theta)
+        if matcher.due() and matcher.growing:
+            got.append(matcher.match_from_start(float(odo), s0, 0.5, 0.0, 0.01))
+    taken = [f for f in got if f is not None]
+    if fixes:
+        assert taken and abs(taken[-1].eps - eps) < 0.002
+        assert matcher.rejected["featureless"] < len(got)
+    else:
+        assert not taken and matcher.rejected["featureless"] == len(got)

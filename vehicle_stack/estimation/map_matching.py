@@ -257,15 +257,21 @@ class GradeProfileMatcher:
         profile = np.arcsin(np.asarray(self.grade_map.grade_at(where)))
         profile = self._highpass(profile)
         energy = (profile * profile).sum(axis=1)
-        if float(np.sqrt(energy.max() / grid.size)) < c.min_grade_std:
-            self.rejected["featureless"] += 1
-            return None
         cross = profile @ measured
         gain = np.maximum(cross, 0.0) / np.maximum(energy, 1e-300)  # the map's gain, >= 0
         ssr = float(measured @ measured) - gain * cross
         k = int(np.argmin(ssr))
         resid = measured - gain[k] * profile[k]
         resid_var = max(float(ssr[k]) / max(grid.size - 3, 1), 1e-12)
+        # featureless: the map's high-passed grade below min_grade_std, or, where the map
+        # fits better than that, below twice the fit's own residual (an exact map's 0.5 %
+        # of grade is a feature against the sensors' 0.2 %: map build's map of an exact
+        # altitude track, outage seeds 1-10 through replay, 0.60x -> 0.52x of velocity
+        # integration's RMSE; the elevation maps unchanged)
+        floor = min(c.min_grade_std, 2.0 * math.sqrt(resid_var))
+        if float(np.sqrt(energy.max() / grid.size)) < floor:
+            self.rejected["featureless"] += 1
+            return None
         # independent samples in the window: from the residual's own correlation (one per
         # 150 m of road, the map error's correlation, was tried: flatter, 0.82x against
         # 0.73x of velocity integration's RMSE on outage seeds 1-10, coverage 100 %)
