@@ -22,7 +22,8 @@ def add_parser(subparsers: Subparsers) -> None:
     p.add_argument(
         "--seeds",
         type=seed_list,
-        help="seeds to run, e.g. 1-10 or 11-20 or 1,4,7 (experiments that take them: outage)",
+        help="seeds to run, e.g. 1-10 or 11-20 or 1,4,7 (experiments that take them: "
+        "outage, track-outage, bound, map-assess)",
     )
     add_json(p)
     p.set_defaults(func=run)

@@ -296,17 +296,19 @@ class GradeProfileMatcher:
             ]
         )
         # never below what the map's stated accuracy allows (as for a sliding fix): the
-        # whole posterior is widened until the position's variance reaches that floor
+        # whole posterior is widened until the position's variance reaches that floor.
+        # The floor's map error (variance times correlation length) is the smaller of the
+        # stated one (map_grade_std over map_error_corr_m) and the fit's own residual
+        # (its variance times its correlation length: map error and sensor noise
+        # together): a map that fits to the sensors' noise is not floored at 2 m elevation
+        # data's 0.8 % over 150 m. Outage seeds 1-10, the exact road as the map: 0.90x of
+        # velocity integration's first-km RMSE with the stated floor (no growing fix
+        # taken), 0.27x with this one; the elevation maps 0.71x -> 0.68x
         slope = self._centre(np.gradient(profile[k], c.spacing_m)[None, :])[0]
         info = float(slope @ slope)
-        # The map's grade error there is the smaller of its stated accuracy and the fit's
-        # own RMS residual (map error and sensor noise together): a map that fits to the
-        # sensors' noise is not floored at the stated 2 m elevation data's 0.8 % (an exact
-        # map, outage seeds 1-10: 0.90x of velocity integration's first-km RMSE with the
-        # stated floor, no growing fix taken; 0.44x with this one)
         if info > 0.0:
-            map_grade_std = min(c.map_grade_std, math.sqrt(resid_var))
-            map_var = map_grade_std**2 * c.map_error_corr_m / (c.spacing_m * info)
+            stated = c.map_grade_std**2 * c.map_error_corr_m
+            map_var = min(stated, resid_var * factor * c.spacing_m) / (c.spacing_m * info)
             cov *= max(1.0, map_var / cov[0, 0])
         if cov[1, 1] > (c.grow_min_gain * eps_std) ** 2:
             self.rejected["uninformative"] += 1

@@ -56,6 +56,11 @@ EXPERIMENTS: dict[str, Experiment] = {
         "GPS lost at a known position: map-aided vs velocity integration, 1-3 km",
         seeds=True,
     ),
+    "track-outage": Experiment(
+        "track_outage",
+        "the held-out check's path: a car's log, map build from its GNSS track, --reference",
+        seeds=True,
+    ),
 }
 
 
