@@ -96,14 +96,9 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 def estimates_in(mcap: Path) -> int:
     """Messages on the estimate topic of a recording (the official mcap reader)."""
-    from mcap.reader import make_reader
+    from vehicle_stack.telemetry.recorder import read_mcap
 
-    with mcap.open("rb") as f:
-        return sum(
-            1
-            for _, channel, _ in make_reader(f).iter_messages()
-            if channel.topic.endswith("/estimate")
-        )
+    return sum(1 for m in read_mcap(mcap) if m.topic.endswith("/estimate"))
 
 
 def run_one(seed: int, source: str, out: Path) -> dict[str, Any]:
