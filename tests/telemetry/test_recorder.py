@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -235,3 +237,36 @@ def test_a_recorder_joining_a_running_stack_records_every_topic_from_its_first_m
             by_topic.setdefault(topic_of(m.topic), []).append(m.json()["fl"])
         expected = sorted(float(i % 100) for i in range(200))
         assert {t: sorted(v) for t, v in by_topic.items()} == dict.fromkeys(TOPICS, expected)
+
+
+def _alive(pid: int) -> bool:
+    """The process runs (a zombie, dead but not yet reaped by its new parent, does not)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return False
+    return "\nState:\tZ" not in status
+
+
+def test_a_recorder_whose_parent_dies_finishes_its_file_and_exits(tmp_path: Path) -> None:
+    """``--parent-pid`` (what ``replay --record`` passes): the parent dies at once, with no
+    clean-up of its own (``os._exit``, as under SIGKILL); the recorder, re-parented, sees
+    it, finishes its MCAP (summary and index: the official reader opens it) and exits."""
+    out = tmp_path / "orphan.mcap"
+    code = (
+        "import os, subprocess, sys\n"
+        "p = subprocess.Popen([sys.executable, '-m', 'vehicle_stack', 'record', '--out', "
+        f"{str(out)!r}, '--connect', {free_tcp_endpoint()!r}, '--status-s', '0', "
+        "'--parent-pid', str(os.getpid())], stdout=subprocess.DEVNULL)\n"
+        "print(p.pid, flush=True)\n"
+        "os._exit(0)\n"
+    )
+    parent = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=WAIT_S
+    )
+    pid = int(parent.stdout)
+    deadline = time.monotonic() + WAIT_S
+    while time.monotonic() < deadline and _alive(pid):
+        time.sleep(0.2)
+    assert not _alive(pid), f"recorder {pid} still running with its parent gone"
+    assert list(read_mcap(out)) == []

@@ -35,6 +35,12 @@ def add_parser(subparsers: Subparsers) -> None:
         metavar="S",
         help="a status line on stderr every S seconds (default 10; 0: none)",
     )
+    p.add_argument(
+        "--parent-pid",
+        type=int,
+        metavar="PID",
+        help="also stop (finishing the file) once process PID is no longer this one's parent",
+    )
     p.add_argument("--config", help="stack config TOML (the telemetry section)")
     p.add_argument("--json", action="store_true", help="(the exit JSON is always printed)")
     p.set_defaults(func=run, json=True)
@@ -54,4 +60,5 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         args.rotate_mb,
         args.rotate_s,
         status_s=args.status_s,
+        parent_pid=args.parent_pid,
     )

@@ -39,6 +39,7 @@ import os
 import queue
 import signal
 import struct
+import sys
 import threading
 import time
 from collections.abc import Iterator, Sequence
@@ -316,9 +317,12 @@ def record(
     rotate_mb: float | None = None,
     rotate_s: float | None = None,
     status_s: float = 0.0,
+    parent_pid: int | None = None,
 ) -> dict[str, Any]:
     """The ``record`` command: run until SIGINT/SIGTERM; ``status_s``: a status line on
-    stderr that often (messages, rate, drops, gaps, bytes)."""
+    stderr that often (messages, rate, drops, gaps, bytes). ``parent_pid``: also stop,
+    finishing the file, once that process is no longer this one's parent (it died: a
+    ``replay --record`` killed, even with SIGKILL, does not leave its recorder behind)."""
     # handlers first: a signal that arrives while the session opens still stops cleanly
     started: list[Recorder] = []
     stopping = threading.Event()
@@ -334,11 +338,31 @@ def record(
     started.append(rec)
     if stopping.is_set():
         rec.stop()
+    if parent_pid is not None:
+        threading.Thread(
+            target=_stop_when_orphaned, args=(parent_pid, stopping, rec), daemon=True
+        ).start()
     status = StatusLine("record", status_s, rec.stats, _status_text).start()
     try:
         return rec.run()
     finally:
         status.stop()
+
+
+PARENT_POLL_S = 0.5
+
+
+def _stop_when_orphaned(parent_pid: int, stopping: threading.Event, rec: Recorder) -> None:
+    """Stop the recorder once ``parent_pid`` is no longer the parent (re-parented: the
+    parent died)."""
+    while not stopping.wait(PARENT_POLL_S):
+        if os.getppid() != parent_pid:
+            print(
+                f"vehicle-stack: record: parent {parent_pid} is gone: finishing the file",
+                file=sys.stderr,
+            )
+            stopping.set()
+            rec.stop()
 
 
 def _status_text(now: dict[str, Any], last: dict[str, Any], dt: float) -> str:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import signal
 import subprocess
 import sys
@@ -63,6 +64,8 @@ class RecordedRun:
             str(flush_s if flush_s is not None else config.flush_s),
             "--status-s",
             "0",  # the run's own progress says it all
+            "--parent-pid",  # a killed run does not leave its recorder behind
+            str(os.getpid()),
         ]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
         if not self.publisher.wait_matched(START_TIMEOUT_S):
