@@ -126,6 +126,7 @@ class Codec:
                 self.messages[msg.name] = msg
         self._checks: dict[str, MessageChecks] = dict(profile.messages)
         self._tx: dict[str, tuple[SplitField | None, SplitField | None]] = {}
+        self._tx_ranges: dict[str, list[tuple[str, float, float]]] = {}
         roles: dict[str, list[str]] = {}
         roles.setdefault(profile.wheel_speeds.message, []).append(ROLE_WHEEL_SPEEDS)
         roles.setdefault(profile.acceleration.message, []).append(ROLE_ACCELERATION)
@@ -380,10 +381,10 @@ class Codec:
         """
         msg = self._message(name)
         checks = self._checks.get(name, MessageChecks())
-        full: dict[str, float] = {}
-        for sig in msg.signals:
-            lo, hi = signal_range(sig)
-            full[sig.name] = min(max(float(values.get(sig.name, 0.0)), lo), hi)
+        ranges = self._tx_ranges.get(name)
+        if ranges is None:  # once per message: its signals' ranges do not change
+            ranges = self._tx_ranges[name] = [(sig.name, *signal_range(sig)) for sig in msg.signals]
+        full = {sig: min(max(float(values.get(sig, 0.0)), lo), hi) for sig, lo, hi in ranges}
         ctr, ck = self._tx_fields(name)
         if ctr is not None:
             ctr.assign(counter % ctr.modulo, full)

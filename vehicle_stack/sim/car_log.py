@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import can
 import numpy as np
 import numpy.typing as npt
+from scipy.signal import lfilter
 
 from vehicle_stack.can.codec import Codec
 from vehicle_stack.maps.grade_map import GradeMap
@@ -107,12 +108,11 @@ def gnss_track(
     s = np.interp(t, truth.t, truth.s)
     alt = np.asarray(road.altitude_at(s), dtype=float)
     if error.sigma_m > 0.0 or error.white_m > 0.0:
+        # drift[0] ~ N(0, sigma), drift[i] = phi drift[i-1] + step[i]: an AR(1) filter
         phi = math.exp(-1.0 / (GNSS_RATE_HZ * error.tau_s))
         step = rng.normal(0.0, error.sigma_m * math.sqrt(1.0 - phi * phi), size=t.size)
-        drift = np.empty(t.size)
-        drift[0] = rng.normal(0.0, error.sigma_m)
-        for i in range(1, t.size):
-            drift[i] = phi * drift[i - 1] + step[i]
+        step[0] = rng.normal(0.0, error.sigma_m)
+        drift = lfilter([1.0], [1.0, -phi], step)
         alt = alt + drift + rng.normal(0.0, error.white_m, size=t.size)
     lat = ORIGIN_DEG[0] + (s - s[0]) / M_PER_DEG_LAT
     lon = np.full(t.size, ORIGIN_DEG[1])
