@@ -133,3 +133,19 @@ def test_an_unknown_grade_fixes_value_is_refused(tmp_path: Path) -> None:
     run = run_cli(["replay", str(REPLAY_DIR / "paper-sim.log"), "--config", str(config)])
     assert run.rc == 2
     assert "grade_fixes 'maybe' is not one of auto, on, off" in run.err
+
+
+def test_the_growing_window_is_said_even_after_it_handed_over(tmp_path: Path) -> None:
+    """paper-sim from its bus reference's first fix, no growing fix ever informative
+    enough (``grow_min_gain`` near 0): the sliding fixes take over at 800 m, and the run
+    still says the window grew from the fix (``grow = "auto"``)."""
+    config = tmp_path / "c.toml"
+    config.write_text("[estimator.matching]\ngrow_min_gain = 0.0001\n")
+    log = str(REPLAY_DIR / "paper-sim.log")
+    run = run_cli(["replay", log, "--reference", "bus", "--config", str(config), "--json"])
+    assert run.rc == 0, run.err
+    result = run.json()
+    assert result["estimation"]["updates"].get("start_fix", 0) == 0
+    assert result["estimation"]["updates"]["position_fix"] > 0  # the sliding fixes
+    grows = "window grows from the reference's first fix (s = "
+    assert any(line.startswith(grows) for line in result["ran"]["lines"]), result["ran"]

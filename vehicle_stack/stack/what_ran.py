@@ -64,10 +64,13 @@ def _never_used(pipeline: Pipeline, what: str, message: str) -> str | None:
 
 
 def _growing_line(pipeline: Pipeline) -> str | None:
-    """The matcher's window grew from the reference's first fix (``grow = "auto"``)."""
-    matcher, reference = pipeline.estimator.matcher, pipeline.reference
+    """The matcher's window grew from the reference's first fix (``grow = "auto"``,
+    resolved on there; the estimator's matcher may have handed over to the sliding window
+    since, so its config says it, not its state)."""
+    est, reference = pipeline.estimator, pipeline.reference
     auto = pipeline.config.estimator.matching.grow == GROW_AUTO
-    if not auto or matcher is None or matcher.origin is None or reference is None:
+    grew = est.matcher is not None and est.config.matching.grow is True
+    if not auto or not grew or reference is None:
         return None
     assert reference.start is not None  # the estimator was restarted there
     return (
